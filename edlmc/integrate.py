@@ -30,7 +30,11 @@ collapse below ``event_tol`` (typically 2-3 iterations, error ~``tol/16``). The 
 event time is the bracket end on the *far* side of the crossing (so ``g`` has crossed there),
 and the reported state is the RK4 partial step ``Φ(τ)`` to that time, i.e. as accurate as an
 ordinary RK4 step, not an interpolant. Stage ``k1`` is shared with the full step, so each
-iteration costs three right-hand-side evaluations, on the crossing lanes only.
+iteration costs three right-hand-side evaluations, on the crossing lanes only. Crossings are
+detected after each step but located after the step loop, all crossings of an event in one
+vectorised call (the right-hand side and events depend only on ``(t, y, ctx, lanes)``, so the
+result is the same, bitwise; locating per step cost a fixed numpy overhead per step on a handful
+of lanes).
 
 A sign change that starts from ``g == 0`` exactly is not a crossing (the lane is leaving the
 event surface, e.g. at the start of a phase that began on it); ending on ``g == 0`` is.
@@ -242,6 +246,89 @@ def _locate(f: _Counter, ev: Event, ctx: Any, t: Array, y: Array, h: Array, k1: 
     return b, yb
 
 
+class _Pending:
+    """Event crossings detected during the step loop, located together after it.
+
+    Root finding on the few lanes that cross an event in a given step costs a fixed numpy
+    overhead per step; since the right-hand side and the event functions depend only on
+    ``(t, y, ctx, lanes)`` (``ctx`` is not changed while a batch integrates), a crossing can be
+    located at any later time from what bracketed it: the step start ``(t, y, k1)``, the step
+    ``h``, the end values. All crossings of one event are then located in one vectorised
+    :func:`_locate` call, lane by lane exactly as they would have been inside the loop (bitwise:
+    the iteration is element-wise per lane). A lane that crossed a terminal event left the loop
+    at that step; :meth:`resolve` fills in its stopping event, time, state, its ``on_step``
+    call and its final recorded row.
+    """
+
+    def __init__(self, evs: tuple[Event, ...], n: int) -> None:
+        self.evs = evs
+        self.groups: list[list[tuple]] = [[] for _ in evs]
+        #: lanes whose first crossing of a non-terminal event is pending or recorded
+        self.seen = [np.zeros(n, dtype=bool) for _ in evs]
+
+    def add(self, j: int, pos: IntArray, step: int, t: Array, y: Array, h: Array, k1: Array,
+            g_a: Array, g_b: Array, y_b: Array, la: IntArray, t_full: Array) -> None:
+        self.groups[j].append((pos, np.full(pos.size, step, dtype=np.int64), t, y, h, k1, g_a,
+                               g_b, y_b, la, t_full))
+        if not self.evs[j].terminal:
+            self.seen[j][pos] = True
+
+    def _located(self, f: _Counter, ctx: Any, tol: float, max_iter: int) -> list[tuple | None]:
+        out: list[tuple | None] = []
+        for e, grp in zip(self.evs, self.groups):
+            if not grp:
+                out.append(None)
+                continue
+            cols = [np.concatenate([g[i] for g in grp], axis=-1) for i in range(11)]
+            pos, step, t, y, h, k1, g_a, g_b, y_b, la, t_full = cols
+            tau, yev = _locate(f, e, ctx, t, y, h, k1, g_a, g_b, y_b, la, tol, max_iter)
+            t_ev = np.where(tau == h, t_full, t + tau)
+            out.append((pos, step, tau, t_ev, yev))
+        return out
+
+    def resolve(self, f: _Counter, ctx: Any, tol: float, max_iter: int, steps: IntArray,
+                out_t: Array, out_y: Array, status: IntArray, ev_t: dict[str, Array],
+                ev_y: dict[str, Array], ev_n: dict[str, IntArray],
+                on_step: StepCallback | None, rec: _Recorder | None,
+                lane_ids: IntArray) -> None:
+        located = self._located(f, ctx, tol, max_iter)
+        n = status.size
+        stop_tau = np.full(n, np.inf)
+        stop_ev = np.full(n, -1, dtype=np.int64)
+        for j, (e, loc) in enumerate(zip(self.evs, located)):
+            if loc is None or not e.terminal:
+                continue
+            pos, _, tau, t_ev, yev = loc
+            better = tau < stop_tau[pos]  # earliest terminal event; ties: the lower index
+            stop_tau[pos[better]] = tau[better]
+            stop_ev[pos[better]] = j
+            out_t[pos[better]] = t_ev[better]
+            out_y[:, pos[better]] = yev[:, better]
+        stopped = stop_ev >= 0
+        for e, loc in zip(self.evs, located):
+            if loc is None:
+                continue
+            pos, step, tau, t_ev, yev = loc
+            # a crossing in a lane's stopping step counts only up to its terminal event
+            happened = ~(stopped[pos] & (step == steps[pos])) | (tau <= stop_tau[pos])
+            sel, t_sel, y_sel = pos[happened], t_ev[happened], yev[:, happened]
+            first = np.isnan(ev_t[e.name][sel])
+            ev_t[e.name][sel[first]] = t_sel[first]
+            ev_y[e.name][:, sel[first]] = y_sel[:, first]
+            np.add.at(ev_n[e.name], sel, 1)
+        idx = np.flatnonzero(stopped)
+        status[idx] = stop_ev[idx]
+        if idx.size == 0:
+            return
+        t_s, y_s = out_t[idx], out_y[:, idx]
+        if on_step is not None:
+            on_step(t_s, y_s, ctx, lane_ids[idx])
+        if rec is not None:
+            for s in np.unique(steps[idx]):
+                k = steps[idx] == s
+                rec.add(idx[k], int(s), t_s[k], y_s[:, k])
+
+
 class _Recorder:
     """Collects trajectory rows per lane and packs them into NaN-padded :class:`Samples`."""
 
@@ -346,8 +433,9 @@ def rk4_batch(rhs: RHS, t0: ArrayLike, y0: ArrayLike, dt: ArrayLike, t_end: Arra
         ``k > 0`` records every ``k``-th step plus the initial and final state of each lane into
         :attr:`BatchResult.samples` (:class:`Samples`); 0 records nothing.
     on_step
-        ``on_step(t, y, ctx, lanes)`` after every accepted step, on the lanes that took it; a
-        lane stopping at a terminal event is passed its event state. The initial state is not
+        ``on_step(t, y, ctx, lanes)`` after every accepted step, on the lanes that took it and
+        go on; the lanes stopped by a terminal event are passed their located event state in
+        one last call after the step loop (see :class:`_Pending`). The initial state is not
         passed. Must not modify its arguments.
     event_tol
         Event time tolerance [s] (bracket width of the root finder).
@@ -403,6 +491,7 @@ def rk4_batch(rhs: RHS, t0: ArrayLike, y0: ArrayLike, dt: ArrayLike, t_end: Arra
         snap = np.maximum(1e-9 * h0, 4.0 * np.finfo(float).eps * np.abs(te))
         la = lane_ids[act]
         g = [_eval_event(e, t, y, ctx, la) for e in evs]
+        pend = _Pending(evs, n)
         it = 0
         while act.size and it < max_steps:
             it += 1
@@ -414,74 +503,56 @@ def rk4_batch(rhs: RHS, t0: ArrayLike, y0: ArrayLike, dt: ArrayLike, t_end: Arra
             y_new = _rk4_step(f, t, y, h, k1, la)
             ok = np.isfinite(y_new).all(axis=0)
 
-            # ---- events
-            m = act.size
-            stop_tau = np.full(m, np.inf)
-            stop_ev = np.full(m, -1, dtype=np.int64)
-            found: list[tuple[int, IntArray, Array, Array]] = []
+            # ---- events: detect crossings now, locate them later (see _Pending)
+            stopped = np.zeros(act.size, dtype=bool)
             g_new = []
             for j, e in enumerate(evs):
                 gn = _eval_event(e, t_new, y_new, ctx, la)
                 g_new.append(gn)
                 idx = np.flatnonzero(_crossed(e, g[j], gn) & ok)
                 if idx.size and not e.terminal:
-                    # only the first occurrence of a non-terminal event is recorded: later
-                    # crossings are counted, not located (they cost root finding for nothing)
-                    seen = ~np.isnan(ev_t[e.name][act[idx]])
+                    # only the first occurrence of a non-terminal event is located; later
+                    # crossings are counted (root finding them would cost for nothing)
+                    seen = pend.seen[j][act[idx]]
                     if seen.any():
                         ev_n[e.name][act[idx[seen]]] += 1
                         idx = idx[~seen]
                 if idx.size == 0:
                     continue
-                tau, yev = _locate(f, e, ctx, t[idx], y[:, idx], h[idx], k1[:, idx], g[j][idx],
-                                   gn[idx], y_new[:, idx], la[idx], event_tol, max_event_iter)
-                found.append((j, idx, tau, yev))
+                pend.add(j, act[idx], it, t[idx], y[:, idx], h[idx], k1[:, idx], g[j][idx],
+                         gn[idx], y_new[:, idx], la[idx], t_new[idx])
                 if e.terminal:
-                    better = tau < stop_tau[idx]
-                    stop_tau[idx[better]] = tau[better]
-                    stop_ev[idx[better]] = j
-            stopped = stop_ev >= 0
-            t_full = t_new.copy() if found else t_new
-            for j, idx, tau, yev in found:
-                e = evs[j]
-                happened = tau <= stop_tau[idx]
-                t_ev = np.where(tau == h[idx], t_full[idx], t[idx] + tau)
-                sel = idx[happened]
-                pos = act[sel]
-                first = np.isnan(ev_t[e.name][pos])
-                ev_t[e.name][pos[first]] = t_ev[happened][first]
-                ev_y[e.name][:, pos[first]] = yev[:, happened][:, first]
-                ev_n[e.name][pos] += 1
-                if e.terminal:
-                    win = stop_ev[idx] == j
-                    t_new[idx[win]] = t_ev[win]
-                    y_new[:, idx[win]] = yev[:, win]
+                    stopped[idx] = True
+            # a lane that crossed a terminal event stops in this step; its final state (the
+            # located event state) is filled in by pend.resolve after the loop
+            go_on = ok & ~stopped
 
             # ---- callbacks and recording
-            all_ok = bool(ok.all())
+            all_go = bool(go_on.all())
             if on_step is not None:
-                if all_ok:
+                if all_go:
                     on_step(t_new, y_new, ctx, la)
-                elif ok.any():
-                    on_step(t_new[ok], y_new[:, ok], ctx, la[ok])
-            done_ok = ok & (stopped | last)
+                elif go_on.any():
+                    on_step(t_new[go_on], y_new[:, go_on], ctx, la[go_on])
+            done_ok = go_on & last
             if rec is not None:
                 periodic = it % record_every == 0
-                sel_rec = ok if periodic else done_ok
+                sel_rec = go_on if periodic else done_ok
                 rec.add(act[sel_rec], it, t_new[sel_rec], y_new[:, sel_rec])
-                if not all_ok and (it - 1) % record_every != 0:
+                if not ok.all() and (it - 1) % record_every != 0:
                     rec.add(act[~ok], it - 1, t[~ok], y[:, ~ok])  # last finite state
 
             # ---- retire finished lanes, compact the active set
-            fin = done_ok | ~ok
+            fin = done_ok | ~ok | stopped
             if fin.any():
-                pos = act[fin]
-                okf = ok[fin]
-                out_t[pos] = np.where(okf, t_new[fin], t[fin])
-                out_y[:, pos] = np.where(okf, y_new[:, fin], y[:, fin])
-                status[pos] = np.where(okf, np.where(stopped[fin], stop_ev[fin], STATUS_T_END),
-                                       STATUS_NONFINITE)
+                fo = done_ok | ~ok
+                pos = act[fo]
+                okf = ok[fo]
+                out_t[pos] = np.where(okf, t_new[fo], t[fo])
+                out_y[:, pos] = np.where(okf, y_new[:, fo], y[:, fo])
+                status[pos] = np.where(okf, STATUS_T_END, STATUS_NONFINITE)
                 steps[pos] = np.where(okf, it, it - 1)
+                steps[act[stopped]] = it
                 keep = ~fin
                 act = act[keep]
                 t, y = t_new[keep], y_new[:, keep]
@@ -497,6 +568,9 @@ def rk4_batch(rhs: RHS, t0: ArrayLike, y0: ArrayLike, dt: ArrayLike, t_end: Arra
             steps[act] = it
             if rec is not None and it % record_every != 0:
                 rec.add(act, it, t, y)
+
+        pend.resolve(f, ctx, event_tol, max_event_iter, steps, out_t, out_y, status, ev_t,
+                     ev_y, ev_n, on_step, rec, lane_ids)
 
     return BatchResult(t=out_t, y=out_y, status=status, event_t=ev_t, event_y=ev_y,
                        samples=rec.pack() if rec is not None else None, n_steps=it,

@@ -309,8 +309,10 @@ def test_record_every_and_on_step():
     # lane 1: event at pi/4 in step 8 -> rows at steps 0, 4, 8
     np.testing.assert_array_equal(s.count, [5, 3])
     np.testing.assert_array_equal(r.steps, [16, 8])
-    last_t, last_lanes = seen[-1]
-    assert last_lanes.tolist() == [0] and last_t[0] == r.t[0]
+    # on_step: every step on the lanes that go on (steps 1-7 both lanes, 8-15 lane 0), then
+    # once more with each stopped lane's located event state
+    assert [ln.tolist() for _, ln in seen] == [[0, 1]] * 7 + [[0]] * 8 + [[0, 1]]
+    np.testing.assert_array_equal(seen[-1][0], r.t)
 
 
 def test_max_steps_status():
