@@ -251,6 +251,23 @@ class ProfileBatch:
     w_up: Array | None = None
     meta: dict = field(default_factory=dict)
 
+    def __post_init__(self) -> None:
+        # One packed table for :meth:`sample`: a single gather per bracket end serves every
+        # field. Fields that are one column (shape (n_grid, 1) or broadcast with stride 0) pack
+        # as a shared (n_grid, F) table; per-case fields as (n_grid * n_cases, F), row
+        # i * n_cases + case.
+        zeros = np.zeros_like(self.ln_rho)
+        cols = [self.ln_rho, self.ln_p, self.T, self.u_east, self.v_north,
+                self.w_up if self.w_up is not None else zeros]
+        shared = all(x.shape[1] == 1 or x.strides[1] == 0 for x in cols)
+        if shared:
+            self._packed = np.stack([np.asarray(x[:, 0], dtype=float) for x in cols], axis=-1)
+        else:
+            ng, nc = self.ln_rho.shape
+            self._packed = np.stack([np.broadcast_to(x, (ng, nc)) for x in cols],
+                                    axis=-1).reshape(ng * nc, len(cols))
+        self._shared = shared
+
     @property
     def n_grid(self) -> int:
         return self.ln_rho.shape[0]
@@ -308,18 +325,9 @@ class ProfileBatch:
             return np.arange(n)
         return np.asarray(lanes, dtype=np.int64)
 
-    @staticmethod
-    def _lerp(tab: Array, i: Array, w: Array, c: Array | None, clamp: bool) -> Array:
-        if c is None:  # one column shared by every case: 1-D gathers
-            col = tab[:, 0]
-            lo = col[i]
-            hi = col[i + 1]
-        else:
-            lo = tab[i, c]
-            hi = tab[i + 1, c]
-        if clamp:
-            w = np.clip(w, 0.0, 1.0)
-        return lo + w * (hi - lo)
+    #: which packed fields hold their end values outside the grid (T and winds); ln ρ and ln p
+    #: extend with the end slopes
+    _CLAMPED = np.array([False, False, True, True, True, True])
 
     def sample(self, h_m: ArrayLike, lanes: ArrayLike | None = None) -> dict[str, Array]:
         """Atmosphere at altitudes ``h_m`` (one per lane) for case columns ``lanes``.
@@ -327,19 +335,27 @@ class ProfileBatch:
         Returns a dict with ``rho``, ``T``, ``p``, ``a``, ``u_east``, ``v_north``, ``w_up``.
         """
         h = np.asarray(h_m, dtype=float)
+        shape = h.shape
+        h = h.reshape(-1)
         i, w = self._index(h)
         c = self._lane_cols(lanes, h.size)
-        ln_rho = self._lerp(self.ln_rho, i, w, c, clamp=False)
-        ln_p = self._lerp(self.ln_p, i, w, c, clamp=False)
-        T = self._lerp(self.T, i, w, c, clamp=True)
-        u = self._lerp(self.u_east, i, w, c, clamp=True)
-        v = self._lerp(self.v_north, i, w, c, clamp=True)
-        wz = (self._lerp(self.w_up, i, w, c, clamp=True) if self.w_up is not None
-              else np.zeros_like(h))
+        if c is not None:
+            c = c.reshape(-1)
+        if self._shared:
+            lo = self._packed[i]
+            hi = self._packed[i + 1]
+        else:
+            k = i * self.n_cases + c
+            lo = self._packed[k]
+            hi = self._packed[k + self.n_cases]
+        wc = np.clip(w, 0.0, 1.0)
+        weight = np.where(self._CLAMPED, wc[:, None], w[:, None])
+        ln_rho, ln_p, T, u, v, wz = np.ascontiguousarray((lo + weight * (hi - lo)).T)
         rho = np.exp(ln_rho)
         p = np.exp(ln_p)
         a = np.sqrt(gamma_co2_mix(T) * p / rho)
-        return {"rho": rho, "T": T, "p": p, "a": a, "u_east": u, "v_north": v, "w_up": wz}
+        out = {"rho": rho, "T": T, "p": p, "a": a, "u_east": u, "v_north": v, "w_up": wz}
+        return out if len(shape) == 1 else {k: x.reshape(shape) for k, x in out.items()}
 
 
 __all__ = [
