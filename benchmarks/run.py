@@ -1,24 +1,57 @@
 """edlmc benchmarks (run by ``make bench``; never part of the test suite).
 
-Entry-to-ground (and, once the helicopter phases are in the chain, entry-to-hover) per-case
-time of the batch RK4 path on N_BATCH cases against the scipy ``solve_ivp`` DOP853 reference
-(rtol 1e-10) on N_REF cases of the same model, measured in the same run. Prints the ratio and
-the batch throughput. Sizes can be reduced for a quick look: ``BENCH_BATCH=1000 BENCH_REF=2``.
+Sections (all by default; ``BENCH_ONLY=e2e,profile,campaign,memory`` picks some):
+
+* ``e2e``: entry interface → hover per-case time of the batch RK4 path on ``BENCH_BATCH``
+  (10,000) cases against the scipy ``solve_ivp`` DOP853 reference (rtol 1e-10) on
+  ``BENCH_REF`` (20) cases of the same model, same run; prints the ratio.
+* ``profile``: where the time of one ``mad-highlands`` campaign chunk (``BENCH_PROFILE_CASES``,
+  1,000 cases, one process) goes, per phase (steps, right-hand-side calls, lane evaluations,
+  wall time) and per model (cProfile time grouped by module), written to
+  ``BENCH_OUT/profile.txt`` (default ``runs/bench``).
+* ``campaign``: throughput (cases/s) of a ``BENCH_CAMPAIGN_CASES`` (10,000) case
+  ``mad-highlands`` campaign with 1 and with 2 dask workers (chunks of
+  ``BENCH_CHUNK`` = 1,000), and the 2-worker scaling efficiency (speed-up / 2).
+* ``memory``: peak resident memory (campaign process + dask workers, sampled every 0.5 s) of a
+  ``BENCH_MEMORY_CASES`` (100,000) case campaign with 2 workers, against the 10,000-case run:
+  bounded by the chunk size, not the number of cases.
+
+Sizes can be reduced for a quick look, e.g. ``BENCH_BATCH=1000 BENCH_REF=2``.
 """
 
 from __future__ import annotations
 
+import cProfile
+import io
 import os
 import platform
+import pstats
+import shutil
+import tempfile
+import threading
 import time
+from collections import defaultdict
+from pathlib import Path
 
 import numpy as np
+import psutil
 
 from edlmc import simulation
+from edlmc.campaigns import run_campaign
+from edlmc.campaigns import runner as campaign_runner
+from edlmc.campaigns.spec import load_campaign, resolve
 from edlmc.vehicles import load_vehicle
 
 N_BATCH = int(os.environ.get("BENCH_BATCH", "10000"))
 N_REF = int(os.environ.get("BENCH_REF", "20"))
+N_PROFILE = int(os.environ.get("BENCH_PROFILE_CASES", "1000"))
+N_CAMPAIGN = int(os.environ.get("BENCH_CAMPAIGN_CASES", "10000"))
+N_MEMORY = int(os.environ.get("BENCH_MEMORY_CASES", "100000"))
+CHUNK = int(os.environ.get("BENCH_CHUNK", "1000"))
+OUT = Path(os.environ.get("BENCH_OUT", "runs/bench"))
+SECTIONS = [s.strip() for s in os.environ.get("BENCH_ONLY",
+                                              "e2e,profile,campaign,memory").split(",")]
+CAMPAIGN = "mad-highlands"
 
 
 def _inputs(vehicle, n: int):
@@ -29,33 +62,177 @@ def _inputs(vehicle, n: int):
     return inputs
 
 
-def bench_end_to_end() -> dict[str, float]:
+def bench_end_to_end() -> None:
     vehicle = load_vehicle("mad")
     atm = simulation.resolve_atmosphere("mars-nominal")
     t0 = time.perf_counter()
-    simulation.run_batch(vehicle, _inputs(vehicle, N_BATCH), atm)
+    res, _ = simulation.run_batch(vehicle, _inputs(vehicle, N_BATCH), atm)
     t_batch = time.perf_counter() - t0
-    ref_inputs = _inputs(vehicle, N_REF)
     t0 = time.perf_counter()
-    simulation.run_batch(vehicle, ref_inputs, atm, integrator="reference")
+    simulation.run_batch(vehicle, _inputs(vehicle, N_REF), atm, integrator="reference")
     t_ref = time.perf_counter() - t0
-    per_batch = t_batch / N_BATCH
-    per_ref = t_ref / N_REF
-    return {"batch_cases": N_BATCH, "batch_s": t_batch, "batch_per_case_ms": 1e3 * per_batch,
-            "batch_cases_per_s": N_BATCH / t_batch, "ref_cases": N_REF, "ref_s": t_ref,
-            "ref_per_case_ms": 1e3 * per_ref, "ratio": per_ref / per_batch}
+    per_batch, per_ref = t_batch / N_BATCH, t_ref / N_REF
+    hovered = int(np.isfinite(res.events.get("hover", {}).get("t_s", np.full(1, np.nan))).sum())
+    print("end to end (mad over +5 km MOLA, FPA -14.5..-11 deg, entry interface to hover, "
+          "one process):")
+    print(f"  batch RK4      {N_BATCH:7d} cases  {t_batch:8.2f} s  {1e3 * per_batch:8.3f} ms/case"
+          f"  {N_BATCH / t_batch:8.1f} cases/s  ({hovered} reach hover)")
+    print(f"  solve_ivp ref  {N_REF:7d} cases  {t_ref:8.2f} s  {1e3 * per_ref:8.1f} ms/case")
+    print(f"  ratio (reference per-case time / batch per-case time): {per_ref / per_batch:.0f}x")
+
+
+def _chunk_task(n: int):
+    spec, base = load_campaign(CAMPAIGN)
+    plan = resolve(spec, base)
+    ids, sites = plan.case_table()
+    sel = np.linspace(0, ids.size - 1, n).astype(int)  # every elevation, like a real chunk
+    return plan, campaign_runner.ChunkTask(0, ids[sel], sites[sel], np.zeros(n, dtype=bool))
+
+
+def bench_profile() -> None:
+    plan, task = _chunk_task(N_PROFILE)
+    inputs, atm, _ = campaign_runner.build_chunk_inputs(plan, task)
+    t0 = time.perf_counter()
+    campaign_runner.build_chunk_inputs(plan, task)
+    t_inputs = time.perf_counter() - t0
+    prof = cProfile.Profile()
+    t0 = time.perf_counter()
+    prof.enable()
+    res, _ = simulation.run_batch(plan.vehicle, inputs, atm)
+    prof.disable()
+    t_run = time.perf_counter() - t0
+    # a second, unprofiled run gives the per-phase wall times without profiler overhead
+    t0 = time.perf_counter()
+    res, _ = simulation.run_batch(plan.vehicle, inputs, atm)
+    t_plain = time.perf_counter() - t0
+
+    lines = [f"edlmc profile: one {CAMPAIGN} chunk of {task.n} cases (all elevations), "
+             f"one process, {platform.processor() or platform.machine()}",
+             f"inputs + dispersed atmospheres: {t_inputs:.2f} s; flight: {t_plain:.2f} s "
+             f"({1e3 * t_plain / task.n:.1f} ms/case; {t_run:.2f} s under cProfile)", "",
+             "per phase (unprofiled run):",
+             f"  {'phase':14s} {'dt [s]':>7s} {'lanes':>6s} {'steps':>6s} {'rhs calls':>9s} "
+             f"{'lane evals':>11s} {'wall [s]':>8s} {'share':>6s} {'us/lane-eval':>12s}"]
+    for p in res.phase_stats:
+        lines.append(f"  {p['phase']:14s} {p['dt_s']:7.3f} {p['lanes']:6d} {p['steps']:6d} "
+                     f"{p['rhs_calls']:9d} {p['rhs_lane_evals']:11d} {p['wall_s']:8.2f} "
+                     f"{100 * p['wall_s'] / t_plain:5.1f}% "
+                     f"{1e6 * p['wall_s'] / max(p['rhs_lane_evals'], 1):12.2f}")
+    st = pstats.Stats(prof)
+    by_module: dict[str, float] = defaultdict(float)
+    total = 0.0
+    for (file, _, _), (_, _, tottime, _, _) in st.stats.items():  # type: ignore[attr-defined]
+        total += tottime
+        if "/edlmc/" in file:
+            key = "edlmc/" + file.split("/edlmc/", 1)[1]
+        elif "numpy" in file:
+            key = "numpy (python-level wrappers)"
+        elif file == "~":
+            key = "built-ins (numpy C functions, ufunc methods)"
+        else:
+            key = "other"
+        by_module[key] += tottime
+    lines += ["", "per model (cProfile self time grouped by module):"]
+    for key, tt in sorted(by_module.items(), key=lambda kv: -kv[1]):
+        lines.append(f"  {key:52s} {tt:7.2f} s  {100 * tt / total:5.1f}%")
+    buf = io.StringIO()
+    pstats.Stats(prof, stream=buf).sort_stats("tottime").print_stats(30)
+    lines += ["", "top functions by self time:", buf.getvalue()]
+    OUT.mkdir(parents=True, exist_ok=True)
+    path = OUT / "profile.txt"
+    path.write_text("\n".join(lines))
+    print(f"profile of a {task.n}-case {CAMPAIGN} chunk -> {path}")
+    for line in lines[1:5 + len(res.phase_stats)]:
+        print("  " + line)
+
+
+class _PeakRSS:
+    """Peak resident memory of this process plus its children (dask workers), sampled."""
+
+    def __init__(self, every_s: float = 0.5):
+        self.every_s = every_s
+        self.peak = 0
+        self.peak_worker = 0
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, daemon=True)
+
+    def _sample(self) -> None:
+        me = psutil.Process()
+        total = me.memory_info().rss
+        for child in me.children(recursive=True):
+            try:
+                rss = child.memory_info().rss
+            except psutil.Error:
+                continue
+            total += rss
+            self.peak_worker = max(self.peak_worker, rss)
+        self.peak = max(self.peak, total)
+
+    def _run(self) -> None:
+        while not self._stop.is_set():
+            self._sample()
+            self._stop.wait(self.every_s)
+
+    def __enter__(self) -> _PeakRSS:
+        self._thread.start()
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self._stop.set()
+        self._thread.join()
+
+
+def _campaign(n_cases: int, workers: int) -> tuple[float, float, _PeakRSS]:
+    spec, _ = load_campaign(CAMPAIGN)
+    per_site = max(1, n_cases // len(spec.campaign.site_mola_km))
+    out = Path(tempfile.mkdtemp(prefix="edlmc-bench-"))
+    try:
+        with _PeakRSS() as mem:
+            r = run_campaign(CAMPAIGN, out=out, cases=per_site, workers=workers,
+                             chunk_size=CHUNK, force=True, progress=False)
+        return r.wall_s, r.n_done / r.wall_s, mem
+    finally:
+        shutil.rmtree(out, ignore_errors=True)
+
+
+def bench_campaign() -> dict[int, tuple[float, float, _PeakRSS]]:
+    runs = {w: _campaign(N_CAMPAIGN, w) for w in (1, 2)}
+    n = N_CAMPAIGN - N_CAMPAIGN % 11
+    print(f"campaign throughput ({CAMPAIGN}, {n} cases, chunks of {CHUNK}, dask local "
+          f"cluster):")
+    for w, (wall, rate, mem) in runs.items():
+        print(f"  {w} worker{'s' if w > 1 else ' '}  {wall:8.1f} s  {rate:7.1f} cases/s  "
+              f"peak RSS {mem.peak / 2**20:7.0f} MiB (largest worker {mem.peak_worker / 2**20:.0f}"
+              f" MiB)")
+    eff = runs[2][1] / runs[1][1] / 2.0
+    print(f"  2-worker speed-up {runs[2][1] / runs[1][1]:.2f}x, scaling efficiency "
+          f"{100 * eff:.0f} %")
+    return runs
+
+
+def bench_memory(ref: dict[int, tuple[float, float, _PeakRSS]] | None) -> None:
+    wall, rate, mem = _campaign(N_MEMORY, 2)
+    print(f"peak memory ({CAMPAIGN}, {N_MEMORY - N_MEMORY % 11} cases, chunks of {CHUNK}, "
+          f"2 workers): {mem.peak / 2**20:.0f} MiB total, largest worker "
+          f"{mem.peak_worker / 2**20:.0f} MiB ({wall:.0f} s, {rate:.1f} cases/s)")
+    if ref is not None:
+        print(f"  vs the {N_CAMPAIGN}-case run: {ref[2][2].peak / 2**20:.0f} MiB total, "
+              f"ratio {mem.peak / ref[2][2].peak:.2f} for {N_MEMORY / N_CAMPAIGN:.0f}x the cases")
 
 
 def main() -> None:
     print(f"edlmc benchmark on {platform.processor() or platform.machine()}, "
-          f"{os.cpu_count()} cores, Python {platform.python_version()}, numpy {np.__version__}")
-    r = bench_end_to_end()
-    print("end to end (mad, entry interface to the end of the chain, one process):")
-    print(f"  batch RK4      {r['batch_cases']:6d} cases  {r['batch_s']:8.2f} s  "
-          f"{r['batch_per_case_ms']:8.3f} ms/case  {r['batch_cases_per_s']:8.1f} cases/s")
-    print(f"  solve_ivp ref  {r['ref_cases']:6d} cases  {r['ref_s']:8.2f} s  "
-          f"{r['ref_per_case_ms']:8.1f} ms/case")
-    print(f"  ratio (reference per-case time / batch per-case time): {r['ratio']:.0f}x")
+          f"{os.cpu_count()} cores, {psutil.virtual_memory().total / 2**30:.0f} GiB, "
+          f"Python {platform.python_version()}, numpy {np.__version__}")
+    ref = None
+    if "e2e" in SECTIONS:
+        bench_end_to_end()
+    if "profile" in SECTIONS:
+        bench_profile()
+    if "campaign" in SECTIONS:
+        ref = bench_campaign()
+    if "memory" in SECTIONS:
+        bench_memory(ref)
 
 
 if __name__ == "__main__":

@@ -11,6 +11,7 @@ One code path serves one case and 10^5 cases.
 
 from __future__ import annotations
 
+import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
@@ -19,6 +20,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from . import integrate, planet
+from .phases import guards
 from .phases.dynamics import IX_POS, IX_VEL, CaseContext, air_data, speed_planet_relative
 
 Array = NDArray[np.float64]
@@ -108,6 +110,11 @@ class RunResult:
     trajectory: list[dict[str, Array]] = field(default_factory=list)
     #: internal (non-vocabulary) events such as the terminal-speed gate, same layout as events
     internal_events: dict[str, dict[str, Array]] = field(default_factory=dict)
+    #: per case: comma-separated keys of the model-validity guards it tripped
+    #: (:mod:`edlmc.phases.guards`; their messages are appended to ``failure_detail``)
+    validity_flags: NDArray[np.object_] | None = None
+    #: cost of each phase: name, lanes, steps, rhs_calls, rhs_lane_evals, wall_s (profiling)
+    phase_stats: list[dict[str, Any]] = field(default_factory=list)
 
     @property
     def n(self) -> int:
@@ -141,6 +148,14 @@ class _PeakTracker:
                 self.y[name] = np.full((self.n_state, self.n), np.nan)
             cur = self.value[name][lanes]
             better = val > cur
+            if lanes.size > 1 and np.unique(lanes).size < lanes.size:
+                # several samples of one lane (located maxima): keep each lane's largest
+                o = np.lexsort((val, lanes))
+                last = np.ones(o.size, dtype=bool)
+                last[:-1] = lanes[o][1:] != lanes[o][:-1]
+                keep = np.zeros(lanes.size, dtype=bool)
+                keep[o[last]] = True
+                better &= keep
             if np.any(better):
                 idx = lanes[better]
                 self.value[name][idx] = val[better]
@@ -180,6 +195,7 @@ class Executive:
         events: dict[str, dict[str, Array]] = {}
         peaks = _PeakTracker(n, 7)
         trajectory: list[dict[str, Array]] = []
+        phase_stats: list[dict[str, Any]] = []
 
         def log(name: str, rec: dict[str, Array], idx: Array) -> None:
             if name not in events:
@@ -213,22 +229,38 @@ class Executive:
                 peaks.update(_p.observe(ts, ys, c, ln), ts, ys, ln)
 
             t_end = t[active] + phase.max_duration_s
+            wall0 = time.perf_counter()
             res = self._integrate(phase, t[active], y[:k, active], t_end, evs, ctx, active,
                                   on_step, integrator, record_every, reference_options)
+            phase_stats.append({"phase": phase.name, "dt_s": phase.dt, "lanes": int(active.size),
+                                "steps": int(res.n_steps), "rhs_calls": int(res.n_rhs_calls),
+                                "rhs_lane_evals": int(res.n_rhs_lane_evals),
+                                "wall_s": time.perf_counter() - wall0})
             t[active] = res.t
             y[:k, active] = res.y
             if record_every and res.samples is not None:
                 trajectory.append({"phase": phase.name, "lanes": active, "samples": res.samples})
             # log every event that occurred (first occurrence); event states also feed the
             # peak observables, so a located maximum is exact rather than step-sampled
+            peak_names = set(self.peak_events.values())
             for spec in specs:
-                et = res.event_t.get(spec.event.name)
+                name = spec.event.name
+                if name in res.event_all:
+                    # located candidate maxima: the peak observables see them all, and a peak
+                    # event is logged at the largest one (after the last phase)
+                    pos, et, ey = res.event_all[name]
+                    if pos.size:
+                        idx = active[pos]
+                        peaks.update(phase.observe(et, ey, ctx, idx), et, ey, idx)
+                    if spec.log_as in peak_names:
+                        continue
+                et = res.event_t.get(name)
                 if et is None:
                     continue
                 hit = np.isfinite(et)
                 if np.any(hit):
                     idx = active[hit]
-                    ey = res.event_y[spec.event.name][:, hit]
+                    ey = res.event_y[name][:, hit]
                     peaks.update(phase.observe(et[hit], ey, ctx, idx), et[hit], ey, idx)
                     if spec.log_as is not None:
                         log(spec.log_as, event_record(et[hit], ey, ctx, idx), idx)
@@ -263,10 +295,14 @@ class Executive:
         for metric, (obs_name, scale) in self.metric_from_peaks.items():
             val = peaks.value.get(obs_name, np.full(n, -np.inf))
             metrics[metric] = np.where(np.isfinite(val), val * scale, np.nan)
+        flags = np.full(n, "", dtype=object)
+        guards.annotate(detail, flags, {k: v for k, v in peaks.value.items()
+                                        if k.startswith("guard:")})
         internal = {k: events.pop(k) for k in list(events) if k.startswith("_")}
         return RunResult(outcome=outcome, failure_detail=detail, failure_phase=failure_phase,
                          events=events, metrics=metrics, final_t=t, final_y=y,
-                         trajectory=trajectory, internal_events=internal)
+                         trajectory=trajectory, internal_events=internal,
+                         phase_stats=phase_stats, validity_flags=flags)
 
     @staticmethod
     def _integrate(phase: Phase, t0: Array, y0: Array, t_end: Array, evs: list, ctx: CaseContext,

@@ -90,18 +90,29 @@ class Event:
     ``direction``: +1 counts only rising crossings (``g`` goes from negative to positive),
     -1 only falling ones, 0 both. ``terminal``: the lane stops at the event (its status is the
     index of this event in the ``events`` sequence); otherwise the crossing is recorded and
-    integration continues.
+    integration continues. ``maximum_of`` (non-terminal events only): the event marks the
+    local maxima of this quantity ``v(t, y, ctx, lanes)`` (``fn`` is its rate of change, with
+    ``direction=-1``); then not only the first crossing is located but every one that can hold
+    the lane's largest ``v`` (its value bound, the larger step-end ``v`` plus 2·h·max|rate|,
+    reaches the largest step-end ``v`` of the lane). They are returned in
+    :attr:`BatchResult.event_all`; ``event_t``/``event_y`` hold the located maximum with the
+    largest ``v``. So the largest maximum is exact, not step-sampled, even where the quantity
+    has many local maxima (density perturbations at the atmosphere grid scale).
     """
 
     name: str
     fn: EventFn
     direction: int = 0
     terminal: bool = True
+    maximum_of: EventFn | None = None
 
     def __post_init__(self) -> None:
         if self.direction not in (-1, 0, 1):
             raise ValueError(f"event {self.name!r}: direction must be -1, 0 or +1, "
                              f"got {self.direction!r}")
+        if self.maximum_of is not None and self.terminal:
+            raise ValueError(f"event {self.name!r}: only a non-terminal event can locate the "
+                             "maxima of a quantity")
 
 
 @dataclass
@@ -130,7 +141,9 @@ class BatchResult:
     :data:`STATUS_T_END` (-1, reached ``t_end``), :data:`STATUS_NONFINITE` (-2, the state became
     non-finite; ``t``/``y`` hold the last finite state), :data:`STATUS_MAX_STEPS` (-3).
     ``event_t[name]`` / ``event_y[name]``: time and state of the first occurrence of each event
-    (NaN if none); ``event_count[name]``: number of occurrences. ``steps``: accepted steps per
+    (NaN if none; for ``maximum_of`` events the located maximum with the largest value);
+    ``event_count[name]``: number of occurrences; ``event_all[name]``: the located maxima of
+    ``maximum_of`` events. ``steps``: accepted steps per
     lane; ``n_steps``: steps taken by the batch (the longest lane). ``n_rhs_calls`` and
     ``n_rhs_lane_evals`` count right-hand-side calls and lane evaluations (cost accounting).
     """
@@ -147,6 +160,9 @@ class BatchResult:
     lanes: IntArray | None = None
     n_rhs_calls: int = 0
     n_rhs_lane_evals: int = 0
+    #: for events with ``maximum_of``: name -> (batch positions (k,), times (k,), states
+    #: (n_state, k)) of the located candidate maxima, in no particular order
+    event_all: dict[str, tuple[IntArray, Array, Array]] = field(default_factory=dict)
 
 
 # --------------------------------------------------------------------------------------------
@@ -188,6 +204,13 @@ def _eval_event(ev: Event, t: Array, y: Array, ctx: Any, lanes: IntArray) -> Arr
     if g.shape != t.shape:
         g = np.broadcast_to(g, t.shape).copy()
     return g
+
+
+def _eval_value(ev: Event, t: Array, y: Array, ctx: Any, lanes: IntArray) -> Array | None:
+    if ev.maximum_of is None:
+        return None
+    v = np.asarray(ev.maximum_of(t, y, ctx, lanes), dtype=float)
+    return v if v.shape == t.shape else np.broadcast_to(v, t.shape).copy()
 
 
 def _crossed(ev: Event, g_old: Array, g_new: Array) -> NDArray[np.bool_]:
@@ -265,53 +288,87 @@ class _Pending:
         self.groups: list[list[tuple]] = [[] for _ in evs]
         #: lanes whose first crossing of a non-terminal event is pending or recorded
         self.seen = [np.zeros(n, dtype=bool) for _ in evs]
+        #: per ``maximum_of`` event: the largest step-end value of each lane
+        self.vmax = [np.full(n, -np.inf) if e.maximum_of is not None else None for e in evs]
+        #: per ``maximum_of`` event: crossings seen (located or not)
+        self.crossings = [np.zeros(n, dtype=np.int64) for _ in evs]
 
     def add(self, j: int, pos: IntArray, step: int, t: Array, y: Array, h: Array, k1: Array,
-            g_a: Array, g_b: Array, y_b: Array, la: IntArray, t_full: Array) -> None:
+            g_a: Array, g_b: Array, y_b: Array, la: IntArray, t_full: Array,
+            bound: Array | None = None) -> None:
+        b = np.zeros(pos.size) if bound is None else bound
         self.groups[j].append((pos, np.full(pos.size, step, dtype=np.int64), t, y, h, k1, g_a,
-                               g_b, y_b, la, t_full))
-        if not self.evs[j].terminal:
+                               g_b, y_b, la, t_full, b))
+        e = self.evs[j]
+        if e.maximum_of is not None:
+            self.crossings[j][pos] += 1
+        elif not e.terminal:
             self.seen[j][pos] = True
 
     def _located(self, f: _Counter, ctx: Any, tol: float, max_iter: int) -> list[tuple | None]:
         out: list[tuple | None] = []
-        for e, grp in zip(self.evs, self.groups):
-            if not grp:
+        for j, (e, grp) in enumerate(zip(self.evs, self.groups, strict=True)):
+            cols = ([np.concatenate([g[i] for g in grp], axis=-1) for i in range(12)]
+                    if grp else None)
+            if cols is not None and e.maximum_of is not None:
+                # only the maxima that can beat the lane's largest step-end value
+                vmax = self.vmax[j]
+                assert vmax is not None
+                cand = cols[11] >= vmax[cols[0]]
+                cols = [c[..., cand] for c in cols]
+            if cols is None or cols[0].size == 0:
                 out.append(None)
                 continue
-            cols = [np.concatenate([g[i] for g in grp], axis=-1) for i in range(11)]
-            pos, step, t, y, h, k1, g_a, g_b, y_b, la, t_full = cols
+            pos, step, t, y, h, k1, g_a, g_b, y_b, la, t_full, _ = cols
             tau, yev = _locate(f, e, ctx, t, y, h, k1, g_a, g_b, y_b, la, tol, max_iter)
             t_ev = np.where(tau == h, t_full, t + tau)
-            out.append((pos, step, tau, t_ev, yev))
+            out.append((pos, step, tau, t_ev, yev, la))
         return out
 
     def resolve(self, f: _Counter, ctx: Any, tol: float, max_iter: int, steps: IntArray,
                 out_t: Array, out_y: Array, status: IntArray, ev_t: dict[str, Array],
                 ev_y: dict[str, Array], ev_n: dict[str, IntArray],
                 on_step: StepCallback | None, rec: _Recorder | None,
-                lane_ids: IntArray) -> None:
+                lane_ids: IntArray) -> dict[str, tuple[IntArray, Array, Array]]:
+        """Locate, pick each stopped lane's terminal event, fill the outputs in place; returns
+        :attr:`BatchResult.event_all`."""
         located = self._located(f, ctx, tol, max_iter)
         n = status.size
         stop_tau = np.full(n, np.inf)
         stop_ev = np.full(n, -1, dtype=np.int64)
-        for j, (e, loc) in enumerate(zip(self.evs, located)):
+        for j, (e, loc) in enumerate(zip(self.evs, located, strict=True)):
             if loc is None or not e.terminal:
                 continue
-            pos, _, tau, t_ev, yev = loc
+            pos, _, tau, t_ev, yev, _ = loc
             better = tau < stop_tau[pos]  # earliest terminal event; ties: the lower index
             stop_tau[pos[better]] = tau[better]
             stop_ev[pos[better]] = j
             out_t[pos[better]] = t_ev[better]
             out_y[:, pos[better]] = yev[:, better]
         stopped = stop_ev >= 0
-        for e, loc in zip(self.evs, located):
+        maxima: dict[str, tuple[IntArray, Array, Array]] = {
+            e.name: (np.zeros(0, dtype=np.int64), np.zeros(0), np.zeros((out_y.shape[0], 0)))
+            for e in self.evs if e.maximum_of is not None}
+        for j, (e, loc) in enumerate(zip(self.evs, located, strict=True)):
+            if e.maximum_of is not None:
+                ev_n[e.name] += self.crossings[j]
             if loc is None:
                 continue
-            pos, step, tau, t_ev, yev = loc
+            pos, step, tau, t_ev, yev, la = loc
             # a crossing in a lane's stopping step counts only up to its terminal event
             happened = ~(stopped[pos] & (step == steps[pos])) | (tau <= stop_tau[pos])
             sel, t_sel, y_sel = pos[happened], t_ev[happened], yev[:, happened]
+            if e.maximum_of is not None:
+                maxima[e.name] = (sel, t_sel, y_sel)
+                # the event of each lane: its located maximum with the largest value
+                v = np.asarray(e.maximum_of(t_sel, y_sel, ctx, la[happened]), dtype=float)
+                o = np.lexsort((v, sel))
+                top = np.ones(o.size, dtype=bool)
+                top[:-1] = sel[o][1:] != sel[o][:-1]
+                k = o[top]
+                ev_t[e.name][sel[k]] = t_sel[k]
+                ev_y[e.name][:, sel[k]] = y_sel[:, k]
+                continue
             first = np.isnan(ev_t[e.name][sel])
             ev_t[e.name][sel[first]] = t_sel[first]
             ev_y[e.name][:, sel[first]] = y_sel[:, first]
@@ -319,7 +376,7 @@ class _Pending:
         idx = np.flatnonzero(stopped)
         status[idx] = stop_ev[idx]
         if idx.size == 0:
-            return
+            return maxima
         t_s, y_s = out_t[idx], out_y[:, idx]
         if on_step is not None:
             on_step(t_s, y_s, ctx, lane_ids[idx])
@@ -327,6 +384,7 @@ class _Pending:
             for s in np.unique(steps[idx]):
                 k = steps[idx] == s
                 rec.add(idx[k], int(s), t_s[k], y_s[:, k])
+        return maxima
 
 
 class _Recorder:
@@ -492,6 +550,10 @@ def rk4_batch(rhs: RHS, t0: ArrayLike, y0: ArrayLike, dt: ArrayLike, t_end: Arra
         la = lane_ids[act]
         g = [_eval_event(e, t, y, ctx, la) for e in evs]
         pend = _Pending(evs, n)
+        v = [_eval_value(e, t, y, ctx, la) for e in evs]
+        for j, vj in enumerate(v):
+            if vj is not None:
+                pend.vmax[j][act] = vj
         it = 0
         while act.size and it < max_steps:
             it += 1
@@ -506,9 +568,12 @@ def rk4_batch(rhs: RHS, t0: ArrayLike, y0: ArrayLike, dt: ArrayLike, t_end: Arra
             # ---- events: detect crossings now, locate them later (see _Pending)
             stopped = np.zeros(act.size, dtype=bool)
             g_new = []
+            v_new = []
             for j, e in enumerate(evs):
                 gn = _eval_event(e, t_new, y_new, ctx, la)
                 g_new.append(gn)
+                vn = _eval_value(e, t_new, y_new, ctx, la)
+                v_new.append(vn)
                 idx = np.flatnonzero(_crossed(e, g[j], gn) & ok)
                 if idx.size and not e.terminal:
                     # only the first occurrence of a non-terminal event is located; later
@@ -519,13 +584,23 @@ def rk4_batch(rhs: RHS, t0: ArrayLike, y0: ArrayLike, dt: ArrayLike, t_end: Arra
                         idx = idx[~seen]
                 if idx.size == 0:
                     continue
+                bound = None
+                if vn is not None:
+                    # a maximum inside the step exceeds the larger end value by at most about
+                    # h·max|rate| (factor 2 for margin)
+                    bound = (np.maximum(v[j][idx], vn[idx]) + 2.0 * h[idx]
+                             * np.maximum(np.abs(g[j][idx]), np.abs(gn[idx])))
                 pend.add(j, act[idx], it, t[idx], y[:, idx], h[idx], k1[:, idx], g[j][idx],
-                         gn[idx], y_new[:, idx], la[idx], t_new[idx])
+                         gn[idx], y_new[:, idx], la[idx], t_new[idx], bound)
                 if e.terminal:
                     stopped[idx] = True
             # a lane that crossed a terminal event stops in this step; its final state (the
             # located event state) is filled in by pend.resolve after the loop
             go_on = ok & ~stopped
+            for j, vn in enumerate(v_new):
+                if vn is not None:  # largest step-end value of the lanes that reach it
+                    vm = pend.vmax[j]
+                    vm[act[go_on]] = np.maximum(vm[act[go_on]], vn[go_on])
 
             # ---- callbacks and recording
             all_go = bool(go_on.all())
@@ -558,8 +633,9 @@ def rk4_batch(rhs: RHS, t0: ArrayLike, y0: ArrayLike, dt: ArrayLike, t_end: Arra
                 t, y = t_new[keep], y_new[:, keep]
                 ts0, te, h0, snap, la = ts0[keep], te[keep], h0[keep], snap[keep], la[keep]
                 g = [gn[keep] for gn in g_new]
+                v = [None if vn is None else vn[keep] for vn in v_new]
             else:
-                t, y, g = t_new, y_new, g_new
+                t, y, g, v = t_new, y_new, g_new, v_new
 
         if act.size:  # max_steps reached
             out_t[act] = t
@@ -569,13 +645,13 @@ def rk4_batch(rhs: RHS, t0: ArrayLike, y0: ArrayLike, dt: ArrayLike, t_end: Arra
             if rec is not None and it % record_every != 0:
                 rec.add(act, it, t, y)
 
-        pend.resolve(f, ctx, event_tol, max_event_iter, steps, out_t, out_y, status, ev_t,
-                     ev_y, ev_n, on_step, rec, lane_ids)
+        event_all = pend.resolve(f, ctx, event_tol, max_event_iter, steps, out_t, out_y, status,
+                                 ev_t, ev_y, ev_n, on_step, rec, lane_ids)
 
     return BatchResult(t=out_t, y=out_y, status=status, event_t=ev_t, event_y=ev_y,
                        samples=rec.pack() if rec is not None else None, n_steps=it,
                        event_count=ev_n, steps=steps, lanes=lane_ids, n_rhs_calls=f.calls,
-                       n_rhs_lane_evals=f.lane_evals)
+                       n_rhs_lane_evals=f.lane_evals, event_all=event_all)
 
 
 # --------------------------------------------------------------------------------------------
@@ -622,6 +698,7 @@ def _reference_one(rhs: RHS, t0: float, y0: Array, t_end: float, evs: tuple[Even
     ev_t = {e.name: np.nan for e in evs}
     ev_y = {e.name: np.full(n_state, np.nan) for e in evs}
     ev_n = {e.name: 0 for e in evs}
+    ev_all: dict[str, tuple[Array, Array]] = {}
     if not np.all(np.isfinite(y0)) or not np.isfinite(t0):
         return dict(t=t0, y=y0.copy(), status=STATUS_NONFINITE, ev_t=ev_t, ev_y=ev_y, ev_n=ev_n,
                     ts=np.array([t0]), ys=y0[:, None].copy(), calls=0)
@@ -638,6 +715,16 @@ def _reference_one(rhs: RHS, t0: float, y0: Array, t_end: float, evs: tuple[Even
             ev_t[e.name] = float(te[0])
             ev_y[e.name] = np.asarray(sol.y_events[j][0], dtype=float)
             ev_n[e.name] = len(te)
+        if e.maximum_of is not None and len(te):
+            ye = np.asarray(sol.y_events[j], dtype=float).reshape(-1, n_state)
+            vals = [float(np.asarray(e.maximum_of(np.array([tk]), yk.reshape(-1, 1), ctx,
+                                                   lane_arr)).reshape(-1)[0])
+                    for tk, yk in zip(te, ye, strict=True)]
+            kbest = int(np.argmax(vals))  # as in rk4_batch: the largest located maximum
+            ev_t[e.name] = float(te[kbest])
+            ev_y[e.name] = ye[kbest].copy()
+            ev_all[e.name] = (np.asarray(te, dtype=float).reshape(-1),
+                              np.asarray(sol.y_events[j], dtype=float).reshape(-1, n_state).T)
     ts = np.asarray(sol.t, dtype=float)
     ys = np.asarray(sol.y, dtype=float).reshape(n_state, -1)
     if sol.status == 1:
@@ -655,7 +742,7 @@ def _reference_one(rhs: RHS, t0: float, y0: Array, t_end: float, evs: tuple[Even
         for k in range(1, ts.size):
             on_step(ts[k:k + 1], ys[:, k:k + 1], ctx, lane_arr)
     return dict(t=float(ts[-1]), y=ys[:, -1].copy(), status=st, ev_t=ev_t, ev_y=ev_y, ev_n=ev_n,
-                ts=ts, ys=ys, calls=calls[0])
+                ts=ts, ys=ys, calls=calls[0], ev_all=ev_all)
 
 
 def solve_ivp_reference(rhs: RHS, t0: ArrayLike, y0: ArrayLike, t_end: ArrayLike,
@@ -719,6 +806,8 @@ def solve_ivp_reference_batch(rhs: RHS, t0: ArrayLike, y0: ArrayLike, t_end: Arr
     ev_y = {e.name: np.full((n_state, n), np.nan) for e in evs}
     ev_n = {e.name: np.zeros(n, dtype=np.int64) for e in evs}
     series: list[tuple[Array, Array]] = []
+    all_parts: dict[str, list[tuple[IntArray, Array, Array]]] = {
+        e.name: [] for e in evs if e.maximum_of is not None}
     calls = 0
     for i in range(n):
         r = _reference_one(rhs, float(t0a[i]), y0a[:, i], float(tea[i]), evs, ctx,
@@ -731,8 +820,16 @@ def solve_ivp_reference_batch(rhs: RHS, t0: ArrayLike, y0: ArrayLike, t_end: Arr
             ev_t[e.name][i] = r["ev_t"][e.name]
             ev_y[e.name][:, i] = r["ev_y"][e.name]
             ev_n[e.name][i] = r["ev_n"][e.name]
+        for name, (te, ye) in r.get("ev_all", {}).items():
+            all_parts[name].append((np.full(te.size, i, dtype=np.int64), te, ye))
         series.append((r["ts"], r["ys"]))
+    event_all = {name: (np.concatenate([p[0] for p in parts]) if parts else
+                        np.zeros(0, dtype=np.int64),
+                        np.concatenate([p[1] for p in parts]) if parts else np.zeros(0),
+                        np.concatenate([p[2] for p in parts], axis=1) if parts else
+                        np.zeros((n_state, 0)))
+                 for name, parts in all_parts.items()}
     return BatchResult(t=out_t, y=out_y, status=status, event_t=ev_t, event_y=ev_y,
                        samples=_pack_series(series, n_state), n_steps=int(steps.max()) if n else 0,
                        event_count=ev_n, steps=steps, lanes=lane_ids, n_rhs_calls=calls,
-                       n_rhs_lane_evals=calls)
+                       n_rhs_lane_evals=calls, event_all=event_all)

@@ -33,7 +33,11 @@ def gravity(r: ArrayLike, gm: float = GM_MARS, j2: float = J2_MARS, r_ref: float
     c = 1.5 * j2 * (r_ref * r_ref) / r2
     fxy = -mu_r3 * (1.0 + c * (1.0 - 5.0 * zr2))
     fz = -mu_r3 * (1.0 + c * (3.0 - 5.0 * zr2))
-    return np.stack([fxy * x, fxy * y, fz * z])
+    out = np.empty(r.shape)
+    out[0] = fxy * x
+    out[1] = fxy * y
+    out[2] = fz * z
+    return out
 
 
 def gravity_potential(r: ArrayLike, gm: float = GM_MARS, j2: float = J2_MARS,
@@ -53,16 +57,24 @@ def omega_vector(omega: float = OMEGA_MARS) -> Array:
 
 def _omega_cross(r: Array, omega: float) -> Array:
     """omega x r for omega along +z."""
-    return np.stack([-omega * r[1], omega * r[0], np.zeros_like(r[2])])
+    out = np.empty(np.shape(r))
+    out[0] = -omega * r[1]
+    out[1] = omega * r[0]
+    out[2] = 0.0
+    return out
 
 
 def rotating_frame_acceleration(r: ArrayLike, v: ArrayLike, omega: float = OMEGA_MARS) -> Array:
     """Apparent acceleration in the rotating frame: -2 ω×v - ω×(ω×r) [m s^-2]."""
     r = np.asarray(r, dtype=float)
     v = np.asarray(v, dtype=float)
-    cor = -2.0 * _omega_cross(v, omega)
-    cen = -_omega_cross(_omega_cross(r, omega), omega)
-    return cor + cen
+    # -2 ω×v - ω×(ω×r) written out for ω along +z (the same operations as the cross
+    # products, without the temporaries): z row is 0
+    out = np.empty(np.broadcast_shapes(r.shape, v.shape))
+    out[0] = -2.0 * (-omega * v[1]) + -(-omega * (omega * r[0]))
+    out[1] = -2.0 * (omega * v[0]) + -(omega * (-omega * r[1]))
+    out[2] = -2.0 * 0.0 + -0.0
+    return out
 
 
 def inertial_velocity(r: ArrayLike, v_rel: ArrayLike, omega: float = OMEGA_MARS) -> Array:

@@ -387,7 +387,9 @@ def cases_frame(res: RunResult, inputs: CaseInputs | None = None) -> pd.DataFram
     """One row per case (architecture §8): outcome, per-event fields and metrics."""
     cols: dict[str, Any] = {"outcome": res.outcome.astype(str),
                             "success": res.outcome.astype(str) == "success",
-                            "failure_detail": res.failure_detail.astype(str)}
+                            "failure_detail": res.failure_detail.astype(str),
+                            "validity_flags": (res.validity_flags if res.validity_flags is not None
+                                               else np.full(res.n, "", dtype=object)).astype(str)}
     if inputs is not None:
         cols["site_mola_km"] = inputs.site_mola_km
     n = res.n

@@ -388,3 +388,49 @@ def test_reference_oscillator_events_and_batch_consistency():
     assert len(steps) == rb.steps.sum()
     k = rb.samples.count
     np.testing.assert_allclose(rb.samples.t[k - 1, np.arange(3)], rb.t, rtol=0, atol=0)
+
+
+def test_every_crossing_is_located_batch_and_reference():
+    """``maximum_of``: each maximum of x = cos(ωt) + (v0/ω) sin(ωt) (v falls through 0 at
+    t = (2πk + atan(v0/ω))/ω) is located, in the batch path to the step's accuracy and matching
+    the solve_ivp reference (all maxima are equal, so each can be the largest); event_t is the
+    one with the largest x."""
+    ev = Event("x_max", lambda t, y, ctx, lanes: y[1], direction=-1, terminal=False,
+               maximum_of=x_of)
+    omega = np.array([1.0, 1.7, 2.9])
+    y0 = np.tile(np.array([[1.0], [-1e-3]]), (1, 3))  # just past the t = 0 maximum
+    r = rk4_batch(oscillator, 0.0, y0, 0.01, 20.0, [ev], ctx=omega)
+    ref = solve_ivp_reference_batch(oscillator, 0.0, y0, 20.0, [ev], ctx=omega)
+    pos, t_all, y_all = r.event_all["x_max"]
+    rpos, rt, _ = ref.event_all["x_max"]
+    for i, w in enumerate(omega):
+        t_i = np.sort(t_all[pos == i])
+        k = np.arange(1, t_i.size + 1)
+        assert t_i.size == int(20.0 * w / (2 * np.pi)) == r.event_count["x_max"][i]
+        exact = (2 * np.pi * k + np.arctan(-1e-3 / w)) / w
+        np.testing.assert_allclose(t_i, exact, atol=1e-5)
+        np.testing.assert_allclose(t_i, np.sort(rt[rpos == i]), atol=1e-5)
+        assert r.event_t["x_max"][i] in t_i
+    np.testing.assert_allclose(y_all[0], 1.0, atol=1e-4)  # x at each maximum
+
+
+def test_maximum_of_only_locates_maxima_that_can_be_the_largest():
+    """A decaying oscillation: only the first maximum can be the largest; the later, smaller
+    ones are counted, not located; event_t is the first (largest) maximum."""
+
+    def damped(t, y, ctx, lanes):
+        return np.stack([y[1], -y[0] - 0.2 * y[1]])
+
+    ev = Event("x_max", lambda t, y, ctx, lanes: y[1], direction=-1, terminal=False,
+               maximum_of=x_of)
+    y0 = np.array([[0.0], [1.0]])
+    r = rk4_batch(damped, 0.0, y0, 0.01, 30.0, [ev])
+    pos, t_all, _ = r.event_all["x_max"]
+    assert pos.size == 1 and r.event_count["x_max"][0] >= 4
+    wd = np.sqrt(1 - 0.01)  # x = e^{-0.1 t} sin(wd t)/wd; max where tan(wd t) = wd/0.1
+    np.testing.assert_allclose(r.event_t["x_max"][0], np.arctan(wd / 0.1) / wd, atol=1e-6)
+
+
+def test_maximum_of_needs_a_nonterminal_event():
+    with pytest.raises(ValueError, match="non-terminal"):
+        Event("e", x_of, terminal=True, maximum_of=x_of)

@@ -273,6 +273,11 @@ class ProfileBatch:
         return self.ln_rho.shape[0]
 
     @property
+    def h_top(self) -> float:
+        """Highest grid height [m]."""
+        return self.h0 + self.dh * (self.n_grid - 1)
+
+    @property
     def n_cases(self) -> int:
         return self.ln_rho.shape[1]
 
@@ -313,7 +318,7 @@ class ProfileBatch:
 
     def _index(self, h: Array) -> tuple[Array, Array]:
         x = (h - self.h0) / self.dh
-        i = np.clip(np.floor(x).astype(np.int64), 0, self.n_grid - 2)
+        i = np.minimum(np.maximum(np.floor(x).astype(np.int64), 0), self.n_grid - 2)
         return i, x - i
 
     def _lane_cols(self, lanes: Array | None, n: int) -> Array | None:

@@ -80,9 +80,15 @@ def local_up_east_north(r: Array) -> tuple[Array, Array, Array, Array]:
     rho_xy = np.where(rho_xy > 0.0, rho_xy, 1.0)
     ex = -r[1] / rho_xy
     ey = r[0] / rho_xy
-    east = np.stack([ex, ey, np.zeros_like(rn)])
+    east = np.empty(r.shape)
+    east[0] = ex
+    east[1] = ey
+    east[2] = 0.0
     # north = up x east (east has no z component)
-    north = np.stack([-up[2] * ey, up[2] * ex, up[0] * ey - up[1] * ex])
+    north = np.empty(r.shape)
+    north[0] = -up[2] * ey
+    north[1] = up[2] * ex
+    north[2] = up[0] * ey - up[1] * ex
     return up, east, north, rn
 
 

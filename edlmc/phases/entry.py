@@ -25,6 +25,7 @@ from ..executive import Phase, PhaseEvent
 from ..integrate import Event
 from ..vehicles.heating import sutton_graves_heat_rate
 from ..vehicles.spec import VehicleSpec
+from . import guards
 from .dynamics import (
     IX_HEAT,
     AirData,
@@ -113,7 +114,9 @@ class EntryPhase(Phase):
         ad = air_data(y, ctx, lanes)
         acc, _ = self.capsule.accel(ad, ctx, lanes)
         return {"decel_g": np.sqrt(np.sum(acc * acc, axis=0)) / G0_EARTH,
-                "heat_rate_w_cm2": self.capsule.heat_rate(ad) * 1.0e-4}
+                "heat_rate_w_cm2": self.capsule.heat_rate(ad) * 1.0e-4,
+                **guards.air_guards(ad.alt_m, ad.mach, ctx.atmosphere,
+                                    {"aeroshell_mach_table": self.capsule.aero.table_mach})}
 
     # -- events ----------------------------------------------------------------------------
     def _arm_key(self) -> str:
@@ -170,10 +173,13 @@ class EntryPhase(Phase):
                PhaseEvent(Event("ground", g_ground, direction=-1), "failure", "ground_impact",
                           outcome="no_chute_deploy",
                           detail="reached the ground before the deploy trigger fired")]
-        for name, fn in (("peak_deceleration", g_peak_decel), ("peak_heating", g_peak_heat)):
+        for name, fn, quantity in (("peak_deceleration", g_peak_decel, self._decel_g),
+                                   ("peak_heating", g_peak_heat, self._heat_w_cm2)):
             if trigger.event.name != name:
-                out.append(PhaseEvent(Event(name, fn, direction=-1, terminal=False), "record",
-                                      name))
+                # the maxima that can be the largest are located, so the peak (the logged event
+                # and the metric) is exact even where density perturbations give many
+                out.append(PhaseEvent(Event(name, fn, direction=-1, terminal=False,
+                                            maximum_of=quantity), "record", name))
         return out
 
 

@@ -46,7 +46,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .. import planet
-from ..constants import OMEGA_MARS
+from ..constants import OMEGA_MARS, R_AREOID
 from ..executive import Phase, PhaseEvent
 from ..integrate import Event
 from ..vehicles.helicopter import (
@@ -58,6 +58,7 @@ from ..vehicles.helicopter import (
 )
 from ..vehicles.inflow import in_vrs, vrs_penetration
 from ..vehicles.spec import VehicleSpec
+from . import guards
 from . import guidance as gd
 from .dynamics import Array, CaseContext, air_data, drag_accel, local_up_east_north
 
@@ -292,7 +293,10 @@ class HeliFlightPhase(Phase):
                 "neg_separation": np.where(closing | passing, -ev.separation, -np.inf),
                 "vrs_penetration": np.where(ev.rs.thrust > 1e-6,
                                             vrs_penetration(ev.rs.vx_hat, ev.rs.vz_hat),
-                                            -np.inf)}
+                                            -np.inf),
+                guards.key("rotor_advance_ratio"): guards.advance_ratio_excess(ev.rs.mu),
+                guards.key("atmosphere_grid"): guards.grid_excess(
+                    gd.norm(y[0:3]) - R_AREOID, ctx.atmosphere.h0, ctx.atmosphere.h_top)}
 
     def derived(self, t: Array, y: Array, ctx: CaseContext, lanes: Array) -> dict[str, Array]:
         """Time-history quantities for the trajectory output (VRS plane, rotor, backshell)."""

@@ -24,6 +24,7 @@ from ..executive import Phase, PhaseEvent
 from ..integrate import Event
 from ..vehicles.parachute import check_deploy_box
 from ..vehicles.spec import VehicleSpec
+from . import guards
 from .dynamics import IX_HEAT, Array, CaseContext, air_data, drag_accel, kinematics_rhs
 from .entry import CapsuleAero
 
@@ -61,6 +62,12 @@ class _ChuteBase(Phase):
         dy = kinematics_rhs(y, acc)
         dy[IX_HEAT] = self.capsule.heat_rate(ad)
         return dy
+
+    def observe(self, t: Array, y: Array, ctx: CaseContext, lanes: Array) -> dict[str, Array]:
+        ad = air_data(y, ctx, lanes)
+        return guards.air_guards(ad.alt_m, ad.mach, ctx.atmosphere,
+                                 {"aeroshell_mach_table": self.capsule.aero.table_mach,
+                                  "chute_mach_table": self.chute.table_mach})
 
 
 class MortarPhase(_ChuteBase):

@@ -31,6 +31,7 @@ import numpy as np
 from ..executive import Phase, PhaseEvent
 from ..integrate import Event
 from ..vehicles.spec import VehicleSpec
+from . import guards
 from .dynamics import Array, CaseContext, air_data, drag_accel, kinematics_rhs
 from .helicopter import (
     IX_ENERGY,
@@ -128,7 +129,10 @@ class _AttachedPhase(Phase):
         return dy
 
     def observe(self, t, y, ctx, lanes):
-        return {"omega": y[IX_OMEGA]}
+        ad = air_data(y, ctx, lanes)
+        return {"omega": y[IX_OMEGA],
+                **guards.air_guards(ad.alt_m, ad.mach, ctx.atmosphere,
+                                    {"chute_mach_table": self.terminal.chute.table_mach})}
 
 
 class SpinupPhase(_AttachedPhase):

@@ -16,6 +16,7 @@ import numpy as np
 from ..executive import Phase, PhaseEvent
 from ..integrate import Event
 from ..vehicles.spec import VehicleSpec
+from . import guards
 from .dynamics import Array, CaseContext, air_data, drag_accel, kinematics_rhs
 
 
@@ -44,6 +45,11 @@ class TerminalDescentPhase(Phase):
         ad = air_data(y, ctx, lanes)
         acc = drag_accel(ad, self.drag_area(ad.mach, ctx, lanes), ctx.mass_kg[lanes])
         return kinematics_rhs(y, acc)
+
+    def observe(self, t: Array, y: Array, ctx: CaseContext, lanes: Array) -> dict[str, Array]:
+        ad = air_data(y, ctx, lanes)
+        return guards.air_guards(ad.alt_m, ad.mach, ctx.atmosphere,
+                                 {"chute_mach_table": self.chute.table_mach})
 
     def events(self, ctx: CaseContext) -> Sequence[PhaseEvent]:
         def g_gate(t, y, ctx, lanes):
