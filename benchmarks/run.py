@@ -11,7 +11,7 @@ Sections (all by default; ``BENCH_ONLY=e2e,profile,campaign,memory`` picks some)
   ``BENCH_OUT/profile.txt`` (default ``runs/bench``).
 * ``campaign``: throughput (cases/s) of a ``BENCH_CAMPAIGN_CASES`` (10,000) case
   ``mad-highlands`` campaign with 1 and with 2 dask workers (chunks of
-  ``BENCH_CHUNK`` = 1,000), and the 2-worker scaling efficiency (speed-up / 2).
+  ``BENCH_CHUNK`` = 2,500), and the 2-worker scaling efficiency (speed-up / 2).
 * ``memory``: peak resident memory (campaign process + dask workers, sampled every 0.5 s) of a
   ``BENCH_MEMORY_CASES`` (100,000) case campaign with 2 workers, against the 10,000-case run:
   bounded by the chunk size, not the number of cases.
@@ -47,7 +47,7 @@ N_REF = int(os.environ.get("BENCH_REF", "20"))
 N_PROFILE = int(os.environ.get("BENCH_PROFILE_CASES", "1000"))
 N_CAMPAIGN = int(os.environ.get("BENCH_CAMPAIGN_CASES", "10000"))
 N_MEMORY = int(os.environ.get("BENCH_MEMORY_CASES", "100000"))
-CHUNK = int(os.environ.get("BENCH_CHUNK", "1000"))
+CHUNK = int(os.environ.get("BENCH_CHUNK", "2500"))
 OUT = Path(os.environ.get("BENCH_OUT", "runs/bench"))
 SECTIONS = [s.strip() for s in os.environ.get("BENCH_ONLY",
                                               "e2e,profile,campaign,memory").split(",")]

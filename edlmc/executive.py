@@ -139,7 +139,10 @@ class _PeakTracker:
         self.t: dict[str, Array] = {}
         self.y: dict[str, Array] = {}
 
-    def update(self, obs: dict[str, Array], t: Array, y: Array, lanes: Array) -> None:
+    def update(self, obs: dict[str, Array], t: Array, y: Array, lanes: Array,
+               repeated: bool = False) -> None:
+        """Fold samples into the running maxima; ``repeated``: a lane may occur several times
+        in ``lanes`` (located maxima), so each lane's largest sample is kept."""
         y = y[: self.n_state]
         for name, val in obs.items():
             if name not in self.value:
@@ -148,7 +151,7 @@ class _PeakTracker:
                 self.y[name] = np.full((self.n_state, self.n), np.nan)
             cur = self.value[name][lanes]
             better = val > cur
-            if lanes.size > 1 and np.unique(lanes).size < lanes.size:
+            if repeated and lanes.size > 1:
                 # several samples of one lane (located maxima): keep each lane's largest
                 o = np.lexsort((val, lanes))
                 last = np.ones(o.size, dtype=bool)
@@ -182,7 +185,10 @@ class Executive:
         self.metric_from_peaks = dict(metric_from_peaks or {})
 
     def run(self, t0: Array, y0: Array, ctx: CaseContext, integrator: IntegratorName = "rk4",
-            record_every: int = 0, reference_options: dict[str, Any] | None = None) -> RunResult:
+            record_every: int = 0, reference_options: dict[str, Any] | None = None,
+            record_lanes: NDArray[np.bool_] | None = None) -> RunResult:
+        """Fly the batch; ``record_every=k`` records every k-th step of the cases in
+        ``record_lanes`` (bool over cases; default all) into :attr:`RunResult.trajectory`."""
         n = y0.shape[1]
         t = np.asarray(np.broadcast_to(np.asarray(t0, dtype=float), (n,)), dtype=float).copy()
         n_rows = max([y0.shape[0], *(p.n_state for p in self.phases)])
@@ -230,16 +236,20 @@ class Executive:
 
             t_end = t[active] + phase.max_duration_s
             wall0 = time.perf_counter()
+            rec_mask = None if record_lanes is None else np.asarray(record_lanes)[active]
+            rec_every = record_every if rec_mask is None or rec_mask.any() else 0
             res = self._integrate(phase, t[active], y[:k, active], t_end, evs, ctx, active,
-                                  on_step, integrator, record_every, reference_options)
+                                  on_step, integrator, rec_every, reference_options, rec_mask)
             phase_stats.append({"phase": phase.name, "dt_s": phase.dt, "lanes": int(active.size),
                                 "steps": int(res.n_steps), "rhs_calls": int(res.n_rhs_calls),
                                 "rhs_lane_evals": int(res.n_rhs_lane_evals),
                                 "wall_s": time.perf_counter() - wall0})
             t[active] = res.t
             y[:k, active] = res.y
-            if record_every and res.samples is not None:
-                trajectory.append({"phase": phase.name, "lanes": active, "samples": res.samples})
+            if rec_every and res.samples is not None:
+                rec_lanes = active if rec_mask is None else active[rec_mask]
+                trajectory.append({"phase": phase.name, "lanes": rec_lanes,
+                                   "samples": res.samples})
             # log every event that occurred (first occurrence); event states also feed the
             # peak observables, so a located maximum is exact rather than step-sampled
             peak_names = set(self.peak_events.values())
@@ -251,7 +261,8 @@ class Executive:
                     pos, et, ey = res.event_all[name]
                     if pos.size:
                         idx = active[pos]
-                        peaks.update(phase.observe(et, ey, ctx, idx), et, ey, idx)
+                        peaks.update(phase.observe(et, ey, ctx, idx), et, ey, idx,
+                                     repeated=True)
                     if spec.log_as in peak_names:
                         continue
                 et = res.event_t.get(name)
@@ -307,14 +318,22 @@ class Executive:
     @staticmethod
     def _integrate(phase: Phase, t0: Array, y0: Array, t_end: Array, evs: list, ctx: CaseContext,
                    lanes: Array, on_step: Callable, integrator: str, record_every: int,
-                   reference_options: dict[str, Any] | None) -> integrate.BatchResult:
+                   reference_options: dict[str, Any] | None,
+                   record_mask: NDArray[np.bool_] | None = None) -> integrate.BatchResult:
         if integrator == "rk4":
             return integrate.rk4_batch(phase.rhs, t0, y0, phase.dt, t_end, evs, ctx, lanes,
-                                       record_every=record_every, on_step=on_step)
+                                       record_every=record_every, on_step=on_step,
+                                       record_lanes=record_mask)
         if integrator == "reference":
             opts = dict(reference_options or {})
-            return integrate.solve_ivp_reference_batch(phase.rhs, t0, y0, t_end, evs, ctx, lanes,
-                                                       on_step=on_step, **opts)
+            res = integrate.solve_ivp_reference_batch(phase.rhs, t0, y0, t_end, evs, ctx, lanes,
+                                                      on_step=on_step, **opts)
+            if record_mask is not None and res.samples is not None:
+                s = res.samples
+                res.samples = integrate.Samples(t=s.t[:, record_mask], y=s.y[:, :, record_mask],
+                                                step=s.step[:, record_mask],
+                                                count=s.count[record_mask])
+            return res
         raise ValueError(f"unknown integrator {integrator!r}; use 'rk4' or 'reference'")
 
 

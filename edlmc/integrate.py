@@ -390,15 +390,23 @@ class _Pending:
 class _Recorder:
     """Collects trajectory rows per lane and packs them into NaN-padded :class:`Samples`."""
 
-    def __init__(self, n: int, n_state: int) -> None:
-        self.n = n
+    def __init__(self, n: int, n_state: int, keep: NDArray[np.bool_] | None = None) -> None:
+        # keep: which batch positions are recorded (default all); column = rank among them
+        self.col = (np.arange(n, dtype=np.int64) if keep is None
+                    else np.where(keep, np.cumsum(keep) - 1, -1).astype(np.int64))
+        self.n = int(n if keep is None else np.count_nonzero(keep))
         self.n_state = n_state
         self.chunks: list[tuple[IntArray, int, Array, Array]] = []
 
     def add(self, pos: IntArray, step: int, t: Array, y: Array) -> None:
-        if pos.size:
-            self.chunks.append((np.array(pos, dtype=np.int64), step, np.array(t, dtype=float),
-                                np.array(y, dtype=float)))
+        c = self.col[pos]
+        sel = c >= 0
+        if sel.all():
+            sel = slice(None)
+        c = c[sel]
+        if c.size:
+            self.chunks.append((c, step, np.array(t[sel], dtype=float),
+                                np.array(y[:, sel], dtype=float)))
 
     def pack(self) -> Samples:
         count = np.zeros(self.n, dtype=np.int64)
@@ -457,6 +465,7 @@ def _check_events(events: Sequence[Event]) -> tuple[Event, ...]:
 def rk4_batch(rhs: RHS, t0: ArrayLike, y0: ArrayLike, dt: ArrayLike, t_end: ArrayLike,
               events: Sequence[Event] = (), ctx: Any = None, lanes: ArrayLike | None = None, *,
               max_steps: int = 10**6, record_every: int = 0,
+              record_lanes: ArrayLike | None = None,
               on_step: StepCallback | None = None, event_tol: float = 1e-6,
               max_event_iter: int = 100) -> BatchResult:
     """Integrate a batch of lanes with fixed-step classical RK4 and event location.
@@ -490,6 +499,10 @@ def rk4_batch(rhs: RHS, t0: ArrayLike, y0: ArrayLike, dt: ArrayLike, t_end: Arra
     record_every
         ``k > 0`` records every ``k``-th step plus the initial and final state of each lane into
         :attr:`BatchResult.samples` (:class:`Samples`); 0 records nothing.
+    record_lanes
+        Optional ``(n,)`` bool mask: record only these lanes (the samples' columns are the
+        recorded lanes in batch order), so a few kept trajectories of a large batch cost memory
+        for those lanes only.
     on_step
         ``on_step(t, y, ctx, lanes)`` after every accepted step, on the lanes that took it and
         go on; the lanes stopped by a terminal event are passed their located event state in
@@ -534,7 +547,8 @@ def rk4_batch(rhs: RHS, t0: ArrayLike, y0: ArrayLike, dt: ArrayLike, t_end: Arra
     ev_t = {e.name: np.full(n, np.nan) for e in evs}
     ev_y = {e.name: np.full((n_state, n), np.nan) for e in evs}
     ev_n = {e.name: np.zeros(n, dtype=np.int64) for e in evs}
-    rec = _Recorder(n, n_state) if record_every > 0 else None
+    keep_rec = None if record_lanes is None else np.asarray(record_lanes, dtype=bool).reshape(n)
+    rec = _Recorder(n, n_state, keep_rec) if record_every > 0 else None
     if rec is not None:
         rec.add(np.arange(n), 0, t0a, y0a)
 

@@ -133,8 +133,12 @@ def nominal_inputs(vehicle: VehicleSpec, n: int = 1, site_mola_km: float | None 
 
 def run_batch(vehicle: VehicleSpec, inputs: CaseInputs, atmosphere: ProfileBatch,
               integrator: str = "rk4", record_every: int = 0,
-              reference_options: dict[str, Any] | None = None) -> tuple[RunResult, CaseContext]:
-    """Run the phase chain on a batch; returns the executive's result and the final context."""
+              reference_options: dict[str, Any] | None = None,
+              record_lanes: np.ndarray | None = None) -> tuple[RunResult, CaseContext]:
+    """Run the phase chain on a batch; returns the executive's result and the final context.
+
+    ``record_every=k`` records every k-th step of the cases selected by ``record_lanes`` (bool
+    over cases, default all) for :func:`trajectory_of`."""
     n = inputs.site_mola_km.shape[0]
     ctx = CaseContext(atmosphere=atmosphere, site_elevation_m=inputs.site_mola_km * 1e3,
                       mass_kg=inputs.entry_mass_kg.astype(float).copy(),
@@ -142,7 +146,8 @@ def run_batch(vehicle: VehicleSpec, inputs: CaseInputs, atmosphere: ProfileBatch
     y0 = initial_state(vehicle, inputs.fpa_inertial_deg, inputs.speed_inertial_mps)
     res = make_executive(vehicle).run(np.zeros(n), y0, ctx, integrator=integrator,
                                       record_every=record_every,
-                                      reference_options=reference_options)
+                                      reference_options=reference_options,
+                                      record_lanes=record_lanes)
     _finish_metrics(res, ctx, y0)
     return res, ctx
 

@@ -434,3 +434,18 @@ def test_maximum_of_only_locates_maxima_that_can_be_the_largest():
 def test_maximum_of_needs_a_nonterminal_event():
     with pytest.raises(ValueError, match="non-terminal"):
         Event("e", x_of, terminal=True, maximum_of=x_of)
+
+
+def test_record_lanes_records_only_the_selected_lanes_and_nothing_else_changes():
+    omega = np.array([1.0, 2.0, 3.0])
+    ev = Event("x_zero", x_of, direction=-1)
+    full = rk4_batch(oscillator, 0.0, osc_y0(3), 0.1, 10.0, [ev], ctx=omega, record_every=3)
+    part = rk4_batch(oscillator, 0.0, osc_y0(3), 0.1, 10.0, [ev], ctx=omega, record_every=3,
+                     record_lanes=np.array([False, True, False]))
+    assert part.samples.t.shape[1] == 1 and part.samples.y.shape[2] == 1
+    k = full.samples.count[1]
+    assert part.samples.count[0] == k
+    np.testing.assert_array_equal(part.samples.y[:k, :, 0], full.samples.y[:k, :, 1])
+    np.testing.assert_array_equal(part.samples.step[:k, 0], full.samples.step[:k, 1])
+    np.testing.assert_array_equal(part.y, full.y)
+    np.testing.assert_array_equal(part.event_t["x_zero"], full.event_t["x_zero"])

@@ -174,7 +174,10 @@ def simulate_chunk(plan: ResolvedCampaign, task: ChunkTask) -> ChunkResult:
         raise RuntimeError(f"forced failure of chunk {task.chunk_id} (test hook)")
     inputs, atm, scalars = build_chunk_inputs(plan, task)
     record = plan.spec.keep.record_every if task.keep.any() else 0
-    res, ctx = run_batch(plan.vehicle, inputs, atm, record_every=record)
+    # only the kept cases are recorded: a few trajectories of a large chunk cost memory for
+    # those cases alone
+    res, ctx = run_batch(plan.vehicle, inputs, atm, record_every=record,
+                         record_lanes=np.asarray(task.keep, dtype=bool) if record else None)
     base = cases_frame(res, inputs)
     front = {"case_id": np.asarray(task.case_ids, dtype=np.int64),
              "site_mola_km": inputs.site_mola_km.astype(float)}
