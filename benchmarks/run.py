@@ -11,7 +11,8 @@ Sections (all by default; ``BENCH_ONLY=e2e,profile,campaign,memory`` picks some)
   ``BENCH_OUT/profile.txt`` (default ``runs/bench``).
 * ``campaign``: throughput (cases/s) of a ``BENCH_CAMPAIGN_CASES`` (10,000) case
   ``mad-highlands`` campaign with 1 and with 2 dask workers (chunks of
-  ``BENCH_CHUNK`` = 2,500), and the 2-worker scaling efficiency (speed-up / 2).
+  ``BENCH_CHUNK`` = 2,500), and the 2-worker scaling efficiency (speed-up / 2); the 2-worker
+  run is kept in ``BENCH_OUT/mad-highlands-<cases>`` (``edlmc campaign summary`` reads it).
 * ``memory``: peak resident memory (campaign process + dask workers, sampled every 0.5 s) of a
   ``BENCH_MEMORY_CASES`` (100,000) case campaign with 2 workers, against the 10,000-case run:
   bounded by the chunk size, not the number of cases.
@@ -182,21 +183,25 @@ class _PeakRSS:
         self._thread.join()
 
 
-def _campaign(n_cases: int, workers: int) -> tuple[float, float, _PeakRSS]:
+def _campaign(n_cases: int, workers: int, keep: Path | None = None
+              ) -> tuple[float, float, _PeakRSS]:
+    """Run the campaign into a temporary directory (or ``keep``, left for inspection)."""
     spec, _ = load_campaign(CAMPAIGN)
     per_site = max(1, n_cases // len(spec.campaign.site_mola_km))
-    out = Path(tempfile.mkdtemp(prefix="edlmc-bench-"))
+    out = keep if keep is not None else Path(tempfile.mkdtemp(prefix="edlmc-bench-"))
     try:
         with _PeakRSS() as mem:
             r = run_campaign(CAMPAIGN, out=out, cases=per_site, workers=workers,
                              chunk_size=CHUNK, force=True, progress=False)
         return r.wall_s, r.n_done / r.wall_s, mem
     finally:
-        shutil.rmtree(out, ignore_errors=True)
+        if keep is None:
+            shutil.rmtree(out, ignore_errors=True)
 
 
 def bench_campaign() -> dict[int, tuple[float, float, _PeakRSS]]:
-    runs = {w: _campaign(N_CAMPAIGN, w) for w in (1, 2)}
+    keep = OUT / f"{CAMPAIGN}-{N_CAMPAIGN}"  # the 2-worker run is kept (its results)
+    runs = {w: _campaign(N_CAMPAIGN, w, keep if w == 2 else None) for w in (1, 2)}
     n = N_CAMPAIGN - N_CAMPAIGN % 11
     print(f"campaign throughput ({CAMPAIGN}, {n} cases, chunks of {CHUNK}, dask local "
           f"cluster):")
@@ -206,7 +211,7 @@ def bench_campaign() -> dict[int, tuple[float, float, _PeakRSS]]:
               f" MiB)")
     eff = runs[2][1] / runs[1][1] / 2.0
     print(f"  2-worker speed-up {runs[2][1] / runs[1][1]:.2f}x, scaling efficiency "
-          f"{100 * eff:.0f} %")
+          f"{100 * eff:.0f} %; the 2-worker run is kept in {keep}")
     return runs
 
 

@@ -209,3 +209,26 @@ def test_simulate_mad_5km_entry_to_hover() -> None:
     assert 0.0 < m["vrs_time_s"] < MAD.helicopter.limits.vrs_time_max_s
     assert m["max_rotor_speed_rad_s"] <= 302.0 * 1.01
     assert 0.0 < m["energy_used_wh"] < 119.1
+
+
+def test_hover_capture_through_wind_shear_reaches_hover():
+    """mad-highlands case 160 (-2 km site) enters hover capture still sinking at ~5 m/s and
+    drifts ~380 m down through wind shear. With the hold point moving at the capture-entry
+    wind it kept a steady air speed of (K_v/K_p)·Δwind > 0.5 m/s and never met the hover
+    criterion (600 s phase limit); with the hold point moving with the air it hovers."""
+    from edlmc.campaigns import runner
+    from edlmc.campaigns.spec import load_campaign, resolve
+    from edlmc.simulation import cases_frame, run_batch
+
+    spec, base = load_campaign("mad-highlands")
+    plan = resolve(spec, base)
+    ids, sites = plan.case_table()
+    task = runner.ChunkTask(0, ids[160:161], sites[160:161], np.zeros(1, dtype=bool))
+    inputs, atm, _ = runner.build_chunk_inputs(plan, task)
+    res, _ = run_batch(plan.vehicle, inputs, atm)
+    row = cases_frame(res, inputs).iloc[0]
+    assert row["site_mola_km"] == -2.0
+    assert np.isfinite(row["hover_t_s"])
+    capture = [p for p in res.phase_stats if p["phase"] == "heli_capture"][0]
+    assert capture["steps"] * plan.vehicle.helicopter.dt_s < 60.0
+    assert row["hover_alt_agl_m"] > plan.vehicle.helicopter.hover.h_min_m

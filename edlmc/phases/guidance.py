@@ -99,9 +99,10 @@ def hover_capture_thrust(v: Array, dr: Array, up: Array, g_vec: Array, drag: Arr
                          mass: Array, kv: Array, kp: Array) -> Array:
     """Desired thrust vector of the PD hover-capture law (spec §5.2 item 3).
 
-    ``v``: planet-relative velocity (hover means zero ground speed); ``dr``: position minus the
-    hold point (only its horizontal part is fed back); ``g_vec``: gravitational acceleration;
-    ``drag``: aerodynamic force other than thrust [N].
+    ``v``: the velocity held to zero (edlmc passes the air-relative velocity: hover is
+    air-relative, spec §6); ``dr``: position minus the hold point (only its horizontal part is
+    fed back; edlmc passes the air-relative displacement since capture entry);
+    ``g_vec``: gravitational acceleration; ``drag``: aerodynamic force other than thrust [N].
     """
     dr_h = dr - dot(dr, up) * up
     a_c = -kv * v - kp * dr_h

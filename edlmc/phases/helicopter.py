@@ -75,7 +75,10 @@ IX_SAT_T = 19
 IX_HOVER_T = 20
 IX_ARMED_T = 21
 IX_CLOSING_T = 22
-N_HELI_STATE = 23
+#: air-relative displacement ∫ V_a dt since hover-capture entry (the hover hold point moves
+#: with the air at the helicopter)
+IX_AIR_DISP = slice(23, 26)
+N_HELI_STATE = 26
 
 
 def _param(ctx: CaseContext, name: str, lanes: Array) -> Array:
@@ -263,6 +266,7 @@ class HeliFlightPhase(Phase):
         rel = r - rb
         range_rate = gd.dot(rel, y[3:6] - vb) / np.maximum(gd.norm(rel), 1e-9)
         dy[IX_CLOSING_T] = (armed & (range_rate < -0.01)).astype(float)
+        dy[IX_AIR_DISP] = va
         mtip = (tip + vx) / ad.a
         return HeliEval(dy=dy, rs=rs, n=n, v_air=va, vx=vx, vz=vz, alt_agl=ad.alt_agl_m,
                         bs_above=adb.alt_m - ad.alt_m, rho=rho,
@@ -517,30 +521,30 @@ class BrakingPhase(HeliFlightPhase):
 
 class HoverCapturePhase(HeliFlightPhase):
     """PD hover capture, air-relative: a_c = −K_v V_a − K_p (r − r_hold)_h with the hold point
-    starting where capture starts and drifting with the wind found there; until ``hover``."""
+    starting where capture starts and moving with the air at the helicopter (r − r_hold is the
+    integrated air-relative displacement, state rows ``IX_AIR_DISP``); until ``hover``."""
 
     name = "heli_capture"
     max_duration_s = 600.0
 
     def on_enter(self, t, y, ctx, lanes):
-        wind = y[3:6] - air_data(y, ctx, lanes).v_air
-        for i, key in enumerate(("_hold_x", "_hold_y", "_hold_z")):
-            set_param(ctx, key, lanes, y[i])
-            set_param(ctx, key + "_w", lanes, wind[i])
         set_param(ctx, "_t_phase_capture", lanes, t)
         y = y.copy()
         y[IX_HOVER_T] = 0.0
+        y[IX_AIR_DISP] = 0.0
         return y
 
     def command(self, t, y, ctx, lanes, ad, up, east, north, v_h_brake):
         p = lambda name: ctx.params[name][lanes]  # noqa: E731
         r = y[0:3]
-        # hover is air-relative (spec §6): hold point drifting with the wind at capture entry
-        dt = t - p("_t_phase_capture")
-        hold = np.stack([p(k) + p(k + "_w") * dt for k in ("_hold_x", "_hold_y", "_hold_z")])
+        # hover is air-relative (spec §6): the hold point moves with the air at the helicopter,
+        # so the position error is the air-relative displacement since capture entry. (A hold
+        # point drifting at the capture-entry wind left a steady air speed of K_v/K_p times
+        # the wind change after descending through shear, and the case never met the hover
+        # criterion: found on mad-highlands cases stuck for the 600 s phase limit.)
         rp = self.rp
         drag = -0.5 * rp.fuselage_cd * ad.rho * rp.fuselage_area * ad.speed_air * ad.v_air
-        t_vec = gd.hover_capture_thrust(ad.v_air, r - hold, up, planet.gravity(r), drag,
+        t_vec = gd.hover_capture_thrust(ad.v_air, y[IX_AIR_DISP], up, planet.gravity(r), drag,
                                         p("heli_mass_kg"), p("heli_kv"), p("heli_kp"))
         n_cmd = gd.unit(t_vec, up)
         n_act = gd.tilt_to_axis(y[IX_TILT_E], y[IX_TILT_N], up, east, north)
