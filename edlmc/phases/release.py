@@ -32,7 +32,7 @@ from ..executive import Phase, PhaseEvent
 from ..integrate import Event
 from ..vehicles.spec import VehicleSpec
 from . import guards
-from .dynamics import Array, CaseContext, air_data, drag_accel, kinematics_rhs
+from .dynamics import AirData, Array, CaseContext, air_data, drag_accel, kinematics_rhs
 from .helicopter import (
     IX_ENERGY,
     IX_OMEGA,
@@ -110,11 +110,17 @@ class _AttachedPhase(Phase):
         tip = omega * rp.radius
         return 0.5 * cd * rp.solidity / 8.0 * rho * rp.disk_area * rp.radius * tip * tip
 
-    def rhs(self, t: Array, y: Array, ctx: CaseContext, lanes: Array) -> Array:
+    def chute_descent(self, y: Array, ctx: CaseContext, lanes: Array) -> tuple[Array, AirData]:
+        """Derivative with the suspended system's rows (0-6) on the chute filled in, others 0,
+        and the air data at the system."""
         ad = air_data(y, ctx, lanes)
         acc = drag_accel(ad, self.terminal.drag_area(ad.mach, ctx, lanes), ctx.mass_kg[lanes])
         dy = np.zeros_like(y)
         dy[0:7] = kinematics_rhs(y[0:7], acc)
+        return dy, ad
+
+    def rhs(self, t: Array, y: Array, ctx: CaseContext, lanes: Array) -> Array:
+        dy, ad = self.chute_descent(y, ctx, lanes)
         omega = y[IX_OMEGA]
         lim = np.minimum(ctx.p("heli_spinup_torque_nm", lanes),
                          motor_torque_limit(self.heli, ctx.p("heli_tau_max", lanes)))
@@ -182,10 +188,7 @@ class ArmedPhase(_AttachedPhase):
         self.dt = vehicle.integration.dt_terminal_s
 
     def rhs(self, t: Array, y: Array, ctx: CaseContext, lanes: Array) -> Array:
-        ad = air_data(y, ctx, lanes)
-        acc = drag_accel(ad, self.terminal.drag_area(ad.mach, ctx, lanes), ctx.mass_kg[lanes])
-        dy = np.zeros_like(y)
-        dy[0:7] = kinematics_rhs(y[0:7], acc)
+        dy, ad = self.chute_descent(y, ctx, lanes)
         omega = y[IX_OMEGA]
         q = self.profile_torque_rotor(omega, ad.rho, ctx.p("heli_cd_mean", lanes))
         dy[IX_ENERGY] = 2.0 * q * omega
