@@ -10,6 +10,7 @@ from __future__ import annotations
 import io
 import json
 import os
+import shutil
 import subprocess
 import sys
 import time
@@ -173,7 +174,10 @@ def test_reference_output_directory(ref_dir, ref):
     m = load_manifest(ref_dir)
     assert m["status"] == "complete" and m["root_seed"] == 7 and m["n_chunks"] == 2
     assert [c["status"] for c in m["chunks"]] == ["done", "done"]
-    assert m["chunks"][0]["case_ranges"] == [[0, 5], [CASE_ID_STRIDE, CASE_ID_STRIDE + 2]]
+    # chunks interleave the sites (case 0 of each site, case 1 of each site, ...): chunk 0 of
+    # 7 holds cases 0-3 of site 0 and 0-2 of site 1
+    assert m["chunks"][0]["case_ranges"] == [[0, 4], [CASE_ID_STRIDE, CASE_ID_STRIDE + 3]]
+    assert m["chunks"][1]["case_ranges"] == [[4, 5], [CASE_ID_STRIDE + 3, CASE_ID_STRIDE + 5]]
     pm = parquet_manifest(ref_dir / "cases" / "part-000001.parquet")
     assert pm["spec_hash"] == m["spec_hash"] and pm["chunk"] == 1
     assert pm["as_run"]["campaign"]["campaign"]["name"] == "test-small"
@@ -235,6 +239,15 @@ def test_interrupt_then_resume(camp, ref, tmp_path):
         run_campaign(camp, out=out, workers=0, progress=False)
     with pytest.raises(ConfigError, match="different campaign"):
         run_campaign(camp, out=out, workers=0, seed=8, resume=True, progress=False)
+    # a finished chunk that holds other cases than this edlmc's layout (a run begun with
+    # another chunk layout) is refused, not silently mixed
+    other = tmp_path / "other-layout"
+    shutil.copytree(out, other)
+    mo = json.loads((other / "manifest.json").read_text())
+    mo["chunks"][0]["case_ranges"] = [[0, 3]]
+    (other / "manifest.json").write_text(json.dumps(mo))
+    with pytest.raises(ConfigError, match="chunk layout"):
+        run_campaign(camp, out=other, workers=0, resume=True, progress=False)
     r = run_campaign(camp, out=out, workers=0, resume=True, progress=False)
     assert r.status == "complete" and r.computed == 4      # only the missing chunks
     done = load_cases(out)
@@ -254,8 +267,8 @@ def test_failing_chunk_is_reported_and_others_finish(camp, ref, tmp_path):
     r = run_campaign(camp, out=out, workers=0, stream=err, fail_chunks={0})
     assert r.status == "incomplete" and r.computed == 3
     assert r.errors[0]["chunk"] == 0
-    assert r.errors[0]["case_ids"] == f"0-4, {CASE_ID_STRIDE}-{CASE_ID_STRIDE + 1}"
-    assert "chunk 0 failed (case ids 0-4, 1000000-1000001)" in err.getvalue()
+    assert r.errors[0]["case_ids"] == f"0-3, {CASE_ID_STRIDE}-{CASE_ID_STRIDE + 2}"
+    assert "chunk 0 failed (case ids 0-3, 1000000-1000002)" in err.getvalue()
     assert "forced failure" in err.getvalue()
     m = load_manifest(out)
     assert m["status"] == "incomplete" and m["chunks"][0]["status"] == "error"

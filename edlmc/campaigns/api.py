@@ -69,6 +69,19 @@ def _static_manifest(plan: ResolvedCampaign) -> dict[str, Any]:
             "root_seed": plan.root_seed, "spec_hash": plan.spec_hash(), "as_run": plan.as_run()}
 
 
+def _check_chunk_layout(out_dir: Path, existing: dict[str, Any], tasks: list[ChunkTask],
+                        done: set[int]) -> None:
+    """Refuse to resume when the finished chunks hold other cases than this plan's chunks
+    (a run begun by an edlmc with another chunk layout): resuming would lose or repeat cases."""
+    old = {c.get("id"): c.get("case_ranges") for c in existing.get("chunks", [])}
+    by_id = {t.chunk_id: t for t in tasks}
+    for k in sorted(done):
+        if k not in by_id or old.get(k) != case_ranges(by_id[k].case_ids):
+            raise ConfigError(out_dir, None, f"cannot resume: finished chunk {k} holds other "
+                              "cases than this edlmc's chunk layout gives; use --force to "
+                              "start again or another --out")
+
+
 def _diff_keys(a: Any, b: Any, prefix: str = "") -> list[str]:
     if isinstance(a, dict) and isinstance(b, dict):
         out: list[str] = []
@@ -137,6 +150,8 @@ def run_campaign(campaign: str | Path | CampaignSpec, out: str | Path | None = N
     fails, interrupt_after = test_hooks(fail_chunks, interrupt_after)
     tasks = make_chunks(plan, fails)
     done = store.done_chunks() if existing is not None else set()
+    if existing is not None:
+        _check_chunk_layout(out_dir, existing, tasks, done)
     todo = [t for t in tasks if t.chunk_id not in done]
     n_total = sum(t.n for t in tasks)
     manifest: dict[str, Any] = {

@@ -1,7 +1,7 @@
 """Campaign runner: chunks of cases as dask tasks, progress, faults, resume (architecture §10).
 
-* A chunk is one batch of consecutive cases run by :func:`simulate_chunk` (one dask task).
-  Its inputs come from per-case, per-input random streams (:mod:`.dispersions`), so results
+* A chunk is one batch of cases run by :func:`simulate_chunk` (one dask task), every site's
+  cases interleaved so that chunks cost the same (:func:`make_chunks`). Its inputs come from per-case, per-input random streams (:mod:`.dispersions`), so results
   do not depend on chunking, worker count or order.
 * Execution: ``workers=0`` runs in-process without dask; ``workers=N`` (default: one per
   core) starts a ``distributed.LocalCluster`` of N single-threaded worker processes;
@@ -36,7 +36,7 @@ from ..atmospheres.dispersion import realize_cases
 from ..executive import OUTCOMES
 from ..simulation import cases_frame, nominal_inputs, run_batch, trajectory_of
 from .dispersions import sample_inputs
-from .spec import CRITERIA, ResolvedCampaign, SuccessCriteria
+from .spec import CASE_ID_STRIDE, CRITERIA, ResolvedCampaign, SuccessCriteria
 
 #: Longest wait for a first dask worker [s].
 WORKER_WAIT_S = 300.0
@@ -75,8 +75,17 @@ class ChunkResult:
 
 
 def make_chunks(plan: ResolvedCampaign, fail_chunks: Collection[int] = ()) -> list[ChunkTask]:
-    """Split the campaign's cases (site by site, ids ascending) into consecutive chunks."""
+    """Split the campaign's cases into chunks of ``chunk_size``, elevations interleaved.
+
+    Cases are ordered by their index within the site, then by site (case 0 of every site,
+    then case 1 of every site, ...) and cut into consecutive chunks, so every chunk holds the
+    same mix of elevations and costs about the same: high sites brake and capture longer, and
+    site-by-site chunks left one worker waiting on the most expensive chunk. A case's result
+    does not depend on its chunk (per-case seeds, lane-independent physics).
+    """
     ids, sites = plan.case_table()
+    order = np.lexsort((ids // CASE_ID_STRIDE, ids % CASE_ID_STRIDE))
+    ids, sites = ids[order], sites[order]
     keep = np.isin(ids, plan.kept_ids())
     size = plan.spec.campaign.chunk_size
     return [ChunkTask(k, ids[s:s + size], sites[s:s + size], keep[s:s + size],
