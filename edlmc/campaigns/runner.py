@@ -1,8 +1,9 @@
 """Campaign runner: chunks of cases as dask tasks, progress, faults, resume (architecture §10).
 
 * A chunk is one batch of cases run by :func:`simulate_chunk` (one dask task), every site's
-  cases interleaved so that chunks cost the same (:func:`make_chunks`). Its inputs come from per-case, per-input random streams (:mod:`.dispersions`), so results
-  do not depend on chunking, worker count or order.
+  cases interleaved so that chunks cost the same (:func:`make_chunks`). Its inputs come
+  from per-case, per-input random streams (:mod:`.dispersions`), so results do not depend
+  on chunking, worker count or order.
 * Execution: ``workers=0`` runs in-process without dask; ``workers=N`` (default: one per
   core) starts a ``distributed.LocalCluster`` of N single-threaded worker processes;
   ``scheduler=ADDRESS`` uses an existing cluster (its workers need edlmc installed; no shared
