@@ -231,8 +231,15 @@ class Executive:
             specs = list(phase.events(ctx))
             evs = [s.event for s in specs]
 
-            def on_step(ts: Array, ys: Array, c: CaseContext, ln: Array, _p: Phase = phase):
-                peaks.update(_p.observe(ts, ys, c, ln), ts, ys, ln)
+            def on_step(ts: Array, ys: Array, c: CaseContext, ln: Array,
+                        mask: NDArray[np.bool_] | None = None, _p: Phase = phase):
+                # observed on the step-end arrays the events saw (a phase's memoised
+                # evaluation serves them), then restricted to the lanes that go on
+                obs = _p.observe(ts, ys, c, ln)
+                if mask is not None:
+                    obs = {k: v[mask] for k, v in obs.items()}
+                    ts, ys, ln = ts[mask], ys[:, mask], ln[mask]
+                peaks.update(obs, ts, ys, ln)
 
             t_end = t[active] + phase.max_duration_s
             wall0 = time.perf_counter()
@@ -323,7 +330,7 @@ class Executive:
         if integrator == "rk4":
             return integrate.rk4_batch(phase.rhs, t0, y0, phase.dt, t_end, evs, ctx, lanes,
                                        record_every=record_every, on_step=on_step,
-                                       record_lanes=record_mask)
+                                       step_mask=True, record_lanes=record_mask)
         if integrator == "reference":
             opts = dict(reference_options or {})
             res = integrate.solve_ivp_reference_batch(phase.rhs, t0, y0, t_end, evs, ctx, lanes,

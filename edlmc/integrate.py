@@ -73,7 +73,8 @@ RHS = Callable[[Array, Array, Any, IntArray], Array]
 #: ``g(t (m,), y (n_state, m), ctx, lanes (m,)) -> (m,)``; the event is at ``g == 0``
 EventFn = Callable[[Array, Array, Any, IntArray], Array]
 #: ``on_step(t (m,), y (n_state, m), ctx, lanes (m,))``, called after every accepted step
-StepCallback = Callable[[Array, Array, Any, IntArray], None]
+#: (with ``step_mask=True`` a fifth argument: the bool mask of the lanes to use, or None)
+StepCallback = Callable[..., None]
 
 #: status codes of :class:`BatchResult` (values >= 0 are the index of the terminal event)
 STATUS_T_END = -1
@@ -328,7 +329,7 @@ class _Pending:
     def resolve(self, f: _Counter, ctx: Any, tol: float, max_iter: int, steps: IntArray,
                 out_t: Array, out_y: Array, status: IntArray, ev_t: dict[str, Array],
                 ev_y: dict[str, Array], ev_n: dict[str, IntArray],
-                on_step: StepCallback | None, rec: _Recorder | None,
+                on_step: StepCallback | None, step_mask: bool, rec: _Recorder | None,
                 lane_ids: IntArray) -> dict[str, tuple[IntArray, Array, Array]]:
         """Locate, pick each stopped lane's terminal event, fill the outputs in place; returns
         :attr:`BatchResult.event_all`."""
@@ -379,7 +380,10 @@ class _Pending:
             return maxima
         t_s, y_s = out_t[idx], out_y[:, idx]
         if on_step is not None:
-            on_step(t_s, y_s, ctx, lane_ids[idx])
+            if step_mask:
+                on_step(t_s, y_s, ctx, lane_ids[idx], None)
+            else:
+                on_step(t_s, y_s, ctx, lane_ids[idx])
         if rec is not None:
             for s in np.unique(steps[idx]):
                 k = steps[idx] == s
@@ -466,8 +470,8 @@ def rk4_batch(rhs: RHS, t0: ArrayLike, y0: ArrayLike, dt: ArrayLike, t_end: Arra
               events: Sequence[Event] = (), ctx: Any = None, lanes: ArrayLike | None = None, *,
               max_steps: int = 10**6, record_every: int = 0,
               record_lanes: ArrayLike | None = None,
-              on_step: StepCallback | None = None, event_tol: float = 1e-6,
-              max_event_iter: int = 100) -> BatchResult:
+              on_step: StepCallback | None = None, step_mask: bool = False,
+              event_tol: float = 1e-6, max_event_iter: int = 100) -> BatchResult:
     """Integrate a batch of lanes with fixed-step classical RK4 and event location.
 
     Parameters
@@ -508,6 +512,11 @@ def rk4_batch(rhs: RHS, t0: ArrayLike, y0: ArrayLike, dt: ArrayLike, t_end: Arra
         go on; the lanes stopped by a terminal event are passed their located event state in
         one last call after the step loop (see :class:`_Pending`). The initial state is not
         passed. Must not modify its arguments.
+    step_mask
+        If True, ``on_step(t, y, ctx, lanes, mask)`` receives the step-end arrays of all the
+        lanes that took the step (the very arrays the event functions saw, so a phase's
+        memoised step-end evaluation serves it) and ``mask``, the bool mask of the lanes to
+        use (None: all of them).
     event_tol
         Event time tolerance [s] (bracket width of the root finder).
     max_event_iter
@@ -569,15 +578,19 @@ def rk4_batch(rhs: RHS, t0: ArrayLike, y0: ArrayLike, dt: ArrayLike, t_end: Arra
             if vj is not None:
                 pend.vmax[j][act] = vj
         it = 0
+        k1 = f(t, y, la) if act.size else None
         while act.size and it < max_steps:
             it += 1
             t_nom = ts0 + it * h0
             last = t_nom >= te - snap
             t_new = np.where(last, te, t_nom)
             h = t_new - t
-            k1 = f(t, y, la)
             y_new = _rk4_step(f, t, y, h, k1, la)
             ok = np.isfinite(y_new).all(axis=0)
+            # the derivative at the step end is the next step's first stage; evaluated before
+            # the events, so a phase that memoises its evaluation serves them from it, and
+            # sliced (not recomputed) when lanes retire (each lane's physics is its own)
+            k_end = f(t_new, y_new, la)
 
             # ---- events: detect crossings now, locate them later (see _Pending)
             stopped = np.zeros(act.size, dtype=bool)
@@ -619,7 +632,10 @@ def rk4_batch(rhs: RHS, t0: ArrayLike, y0: ArrayLike, dt: ArrayLike, t_end: Arra
             # ---- callbacks and recording
             all_go = bool(go_on.all())
             if on_step is not None:
-                if all_go:
+                if step_mask:
+                    if go_on.any():
+                        on_step(t_new, y_new, ctx, la, None if all_go else go_on)
+                elif all_go:
                     on_step(t_new, y_new, ctx, la)
                 elif go_on.any():
                     on_step(t_new[go_on], y_new[:, go_on], ctx, la[go_on])
@@ -644,12 +660,12 @@ def rk4_batch(rhs: RHS, t0: ArrayLike, y0: ArrayLike, dt: ArrayLike, t_end: Arra
                 steps[act[stopped]] = it
                 keep = ~fin
                 act = act[keep]
-                t, y = t_new[keep], y_new[:, keep]
+                t, y, k1 = t_new[keep], y_new[:, keep], k_end[:, keep]
                 ts0, te, h0, snap, la = ts0[keep], te[keep], h0[keep], snap[keep], la[keep]
                 g = [gn[keep] for gn in g_new]
                 v = [None if vn is None else vn[keep] for vn in v_new]
             else:
-                t, y, g, v = t_new, y_new, g_new, v_new
+                t, y, g, v, k1 = t_new, y_new, g_new, v_new, k_end
 
         if act.size:  # max_steps reached
             out_t[act] = t
@@ -660,7 +676,7 @@ def rk4_batch(rhs: RHS, t0: ArrayLike, y0: ArrayLike, dt: ArrayLike, t_end: Arra
                 rec.add(act, it, t, y)
 
         event_all = pend.resolve(f, ctx, event_tol, max_event_iter, steps, out_t, out_y, status,
-                                 ev_t, ev_y, ev_n, on_step, rec, lane_ids)
+                                 ev_t, ev_y, ev_n, on_step, step_mask, rec, lane_ids)
 
     return BatchResult(t=out_t, y=out_y, status=status, event_t=ev_t, event_y=ev_y,
                        samples=rec.pack() if rec is not None else None, n_steps=it,

@@ -179,7 +179,10 @@ def test_finished_lanes_are_not_evaluated():
     lane_evals = sum(lanes.size for lanes, _ in calls)
     expected_steps = np.round(t_end / dt).astype(int)
     np.testing.assert_array_equal(r.steps, expected_steps)
-    assert lane_evals == 4 * expected_steps.sum() == r.n_rhs_lane_evals  # not 4 * n * max
+    # first same as last: a step's first stage is the previous step's end derivative (sliced
+    # when lanes retire), so a lane costs 4 evaluations per step plus its initial state; a
+    # finished lane is never evaluated (not 4 * n * max)
+    assert lane_evals == 4 * expected_steps.sum() + n == r.n_rhs_lane_evals
     for lanes, t in calls:
         assert np.all(t <= t_end[lanes] + 1e-12)  # never past a lane's end
     sizes = [lanes.size for lanes, _ in calls]

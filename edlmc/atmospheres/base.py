@@ -330,10 +330,6 @@ class ProfileBatch:
             return np.arange(n)
         return np.asarray(lanes, dtype=np.int64)
 
-    #: which packed fields hold their end values outside the grid (T and winds); ln ρ and ln p
-    #: extend with the end slopes
-    _CLAMPED = np.array([False, False, True, True, True, True])
-
     def sample(self, h_m: ArrayLike, lanes: ArrayLike | None = None) -> dict[str, Array]:
         """Atmosphere at altitudes ``h_m`` (one per lane) for case columns ``lanes``.
 
@@ -353,9 +349,13 @@ class ProfileBatch:
             k = i * self.n_cases + c
             lo = self._packed[k]
             hi = self._packed[k + self.n_cases]
-        wc = np.clip(w, 0.0, 1.0)
-        weight = np.where(self._CLAMPED, wc[:, None], w[:, None])
-        ln_rho, ln_p, T, u, v, wz = np.ascontiguousarray((lo + weight * (hi - lo)).T)
+        # lo + w (hi - lo); packed fields 0-1 (ln rho, ln p) extend with the end slopes
+        # outside the grid, fields 2-5 (T, winds) hold their end values (w clamped to [0, 1])
+        vals = hi - lo
+        vals[:, :2] *= w[:, None]
+        vals[:, 2:] *= np.minimum(np.maximum(w, 0.0), 1.0)[:, None]
+        vals += lo
+        ln_rho, ln_p, T, u, v, wz = np.ascontiguousarray(vals.T)
         rho = np.exp(ln_rho)
         p = np.exp(ln_p)
         a = np.sqrt(gamma_co2_mix(T) * p / rho)

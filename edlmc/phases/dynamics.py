@@ -13,7 +13,9 @@ the site elevation).
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -28,6 +30,32 @@ N_STATE = 7
 IX_POS = slice(0, 3)
 IX_VEL = slice(3, 6)
 IX_HEAT = 6
+
+
+class StateMemo:
+    """One-entry memo of a quantity computed at the states ``(t, y)`` of ``lanes``.
+
+    At a step end the integrator evaluates every event function, the observables and the next
+    step's first stage at the same state arrays; a phase routes them through one memo so the
+    physics there is computed once. A hit needs the very same array objects (the memo keeps
+    them alive, so their identities cannot be reused) and unchanged contents (copies are
+    compared, so an array modified in place is recomputed). ``t=None``: the quantity does not
+    depend on time.
+    """
+
+    __slots__ = ("_entry",)
+
+    def __init__(self) -> None:
+        self._entry: tuple | None = None
+
+    def get(self, t: Array | None, y: Array, lanes: Array, compute: Callable[[], Any]) -> Any:
+        e = self._entry
+        if (e is not None and e[0] is y and e[1] is t and e[2] is lanes
+                and np.array_equal(e[3], y) and (t is None or np.array_equal(e[4], t))):
+            return e[5]
+        value = compute()
+        self._entry = (y, t, lanes, y.copy(), None if t is None else t.copy(), value)
+        return value
 
 
 @dataclass
@@ -46,6 +74,8 @@ class CaseContext:
     params: dict[str, Array] = field(default_factory=dict)
     event_t: dict[str, Array] = field(default_factory=dict)
     metrics: dict[str, Array] = field(default_factory=dict)
+    #: memo of :func:`air_data` (events and observables at a step end share one evaluation)
+    air_memo: StateMemo = field(default_factory=StateMemo, repr=False, compare=False)
 
     @property
     def n(self) -> int:
@@ -93,10 +123,17 @@ def local_up_east_north(r: Array) -> tuple[Array, Array, Array, Array]:
 
 
 def air_data(y: Array, ctx: CaseContext, lanes: Array) -> AirData:
-    """Atmosphere and air-relative flow at the states ``y`` of the active lanes."""
-    r = y[IX_POS]
-    v = y[IX_VEL]
-    up, east, north, rn = local_up_east_north(r)
+    """Atmosphere and air-relative flow at the states ``y`` of the active lanes (memoised per
+    state array in ``ctx.air_memo``; callers must not modify the result in place)."""
+    return ctx.air_memo.get(None, y, lanes,
+                            lambda: air_data_at(y[IX_POS], y[IX_VEL], ctx, lanes))
+
+
+def air_data_at(r: Array, v: Array, ctx: CaseContext, lanes: Array,
+                frame: tuple[Array, Array, Array, Array] | None = None) -> AirData:
+    """Air data of a body at planet-fixed position ``r`` and velocity ``v`` (3, m), not
+    memoised; ``frame``: its :func:`local_up_east_north` when the caller has it already."""
+    up, east, north, rn = local_up_east_north(r) if frame is None else frame
     alt = rn - R_AREOID
     atm = ctx.atmosphere.sample(alt, lanes)
     wind = atm["u_east"] * east + atm["v_north"] * north + atm["w_up"] * up

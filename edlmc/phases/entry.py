@@ -17,6 +17,7 @@ and fires ``timer_s`` later (MPF heritage, spec §3.3).
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -31,6 +32,7 @@ from .dynamics import (
     AirData,
     Array,
     CaseContext,
+    StateMemo,
     air_data,
     drag_accel,
     kinematics_rhs,
@@ -69,13 +71,18 @@ class CapsuleAero:
         return sutton_graves_heat_rate(ad.rho, ad.speed_air, self.nose_radius)
 
 
-def _rate_along_flow(phase: Phase, quantity: Callable[[Array, Array, CaseContext, Array], Array],
-                     t: Array, y: Array, ctx: CaseContext, lanes: Array) -> Array:
-    """d(quantity)/dt along the trajectory by a central difference of ±ε·(dy/dt)."""
-    f = phase.rhs(t, y, ctx, lanes)
-    hi = quantity(t + _RATE_EPS_S, y + _RATE_EPS_S * f, ctx, lanes)
-    lo = quantity(t - _RATE_EPS_S, y - _RATE_EPS_S * f, ctx, lanes)
-    return (hi - lo) / (2.0 * _RATE_EPS_S)
+@dataclass
+class EntryEval:
+    """The entry physics at one batch of states: air data, derivative, observables."""
+
+    ad: AirData
+    dy: Array
+    decel_g: Array  # sensed (non-gravitational) deceleration [Earth g]
+    heat_w_cm2: Array  # stagnation heat rate [W cm^-2]
+
+
+#: observables whose maxima are located as events (names of :class:`EntryEval` fields)
+_OBSERVABLE = {"peak_deceleration": "decel_g", "peak_heating": "heat_w_cm2"}
 
 
 class EntryPhase(Phase):
@@ -94,28 +101,53 @@ class EntryPhase(Phase):
         self.stage = stage
         self.name = "entry" if stage != "timer" else "entry_timer"
         self.dt = vehicle.integration.dt_entry_s
+        self._memo = StateMemo()
+        self._rate_memo = StateMemo()
 
     # -- physics ---------------------------------------------------------------------------
-    def rhs(self, t: Array, y: Array, ctx: CaseContext, lanes: Array) -> Array:
+    def _evaluate(self, y: Array, ctx: CaseContext, lanes: Array) -> EntryEval:
         ad = air_data(y, ctx, lanes)
         acc, _ = self.capsule.accel(ad, ctx, lanes)
         dy = kinematics_rhs(y, acc)
-        dy[IX_HEAT] = self.capsule.heat_rate(ad)
-        return dy
+        heat = self.capsule.heat_rate(ad)
+        dy[IX_HEAT] = heat
+        return EntryEval(ad=ad, dy=dy, decel_g=np.sqrt(np.sum(acc * acc, axis=0)) / G0_EARTH,
+                         heat_w_cm2=heat * 1.0e-4)
 
-    def _decel_g(self, t: Array, y: Array, ctx: CaseContext, lanes: Array) -> Array:
-        acc, _ = self.capsule.accel(air_data(y, ctx, lanes), ctx, lanes)
-        return np.sqrt(np.sum(acc * acc, axis=0)) / G0_EARTH
+    def evaluate(self, t: Array, y: Array, ctx: CaseContext, lanes: Array) -> EntryEval:
+        """The entry physics at ``(t, y)``, memoised: the step-end events, observables and the
+        next step's first stage share one evaluation (the physics does not depend on t)."""
+        return self._memo.get(None, y, lanes, lambda: self._evaluate(y, ctx, lanes))
 
-    def _heat_w_cm2(self, t: Array, y: Array, ctx: CaseContext, lanes: Array) -> Array:
-        return self.capsule.heat_rate(air_data(y, ctx, lanes)) * 1.0e-4
+    def rhs(self, t: Array, y: Array, ctx: CaseContext, lanes: Array) -> Array:
+        return self.evaluate(t, y, ctx, lanes).dy
+
+    def _rates(self, t: Array, y: Array, ctx: CaseContext, lanes: Array) -> EntryEval:
+        """d/dt of the observables along the trajectory, by a central difference of
+        ±ε·(dy/dt) (one pair of evaluations serves both peak events); fields as
+        :class:`EntryEval`, only the observables meaningful."""
+        def compute() -> EntryEval:
+            f = self.evaluate(t, y, ctx, lanes).dy
+            hi = self._evaluate(y + _RATE_EPS_S * f, ctx, lanes)
+            lo = self._evaluate(y - _RATE_EPS_S * f, ctx, lanes)
+            two_eps = 2.0 * _RATE_EPS_S
+            return EntryEval(ad=hi.ad, dy=f, decel_g=(hi.decel_g - lo.decel_g) / two_eps,
+                             heat_w_cm2=(hi.heat_w_cm2 - lo.heat_w_cm2) / two_eps)
+
+        return self._rate_memo.get(None, y, lanes, compute)
+
+    def _observable(self, name: str) -> Callable[[Array, Array, CaseContext, Array], Array]:
+        field_name = _OBSERVABLE[name]
+        return lambda t, y, ctx, lanes: getattr(self.evaluate(t, y, ctx, lanes), field_name)
+
+    def _rate_of(self, name: str) -> Callable[[Array, Array, CaseContext, Array], Array]:
+        field_name = _OBSERVABLE[name]
+        return lambda t, y, ctx, lanes: getattr(self._rates(t, y, ctx, lanes), field_name)
 
     def observe(self, t: Array, y: Array, ctx: CaseContext, lanes: Array) -> dict[str, Array]:
-        ad = air_data(y, ctx, lanes)
-        acc, _ = self.capsule.accel(ad, ctx, lanes)
-        return {"decel_g": np.sqrt(np.sum(acc * acc, axis=0)) / G0_EARTH,
-                "heat_rate_w_cm2": self.capsule.heat_rate(ad) * 1.0e-4,
-                **guards.air_guards(ad.alt_m, ad.mach, ctx.atmosphere,
+        ev = self.evaluate(t, y, ctx, lanes)
+        return {"decel_g": ev.decel_g, "heat_rate_w_cm2": ev.heat_w_cm2,
+                **guards.air_guards(ev.ad.alt_m, ev.ad.mach, ctx.atmosphere,
                                     {"aeroshell_mach_table": self.capsule.aero.table_mach})}
 
     # -- events ----------------------------------------------------------------------------
@@ -131,17 +163,12 @@ class EntryPhase(Phase):
                 arm = tr.arm_decel_g
 
                 def g_arm(t, y, ctx, lanes):
-                    return self._decel_g(t, y, ctx, lanes) - arm
+                    return self.evaluate(t, y, ctx, lanes).decel_g - arm
 
                 return PhaseEvent(Event("deploy_arm", g_arm, direction=+1), "exit",
                                   "_deploy_arm")
-            peak = {"peak_deceleration": self._decel_g, "peak_heating": self._heat_w_cm2}[
-                tr.event]
-
-            def g_peak(t, y, ctx, lanes):
-                return _rate_along_flow(self, peak, t, y, ctx, lanes)
-
-            return PhaseEvent(Event(tr.event, g_peak, direction=-1), "exit", tr.event)
+            return PhaseEvent(Event(tr.event, self._rate_of(tr.event), direction=-1), "exit",
+                              tr.event)
         if self.stage == "timer" or kind == "time_after_event":
             key = self._arm_key()
 
@@ -151,7 +178,7 @@ class EntryPhase(Phase):
             return PhaseEvent(Event("deploy", g_timer, direction=+1), "exit", "chute_deploy")
 
         def g_threshold(t, y, ctx, lanes):
-            ad = air_data(y, ctx, lanes)
+            ad = self.evaluate(t, y, ctx, lanes).ad
             x = {"mach": ad.mach, "dynamic_pressure": ad.q, "velocity": ad.speed_air,
                  "altitude_agl": ad.alt_agl_m}[kind]
             return x - ctx.p("trigger_value", lanes)
@@ -160,26 +187,20 @@ class EntryPhase(Phase):
 
     def events(self, ctx: CaseContext) -> Sequence[PhaseEvent]:
         def g_ground(t, y, ctx, lanes):
-            return air_data(y, ctx, lanes).alt_agl_m
-
-        def g_peak_decel(t, y, ctx, lanes):
-            return _rate_along_flow(self, self._decel_g, t, y, ctx, lanes)
-
-        def g_peak_heat(t, y, ctx, lanes):
-            return _rate_along_flow(self, self._heat_w_cm2, t, y, ctx, lanes)
+            return self.evaluate(t, y, ctx, lanes).ad.alt_agl_m
 
         trigger = self._trigger_event()
         out = [trigger,
                PhaseEvent(Event("ground", g_ground, direction=-1), "failure", "ground_impact",
                           outcome="no_chute_deploy",
                           detail="reached the ground before the deploy trigger fired")]
-        for name, fn, quantity in (("peak_deceleration", g_peak_decel, self._decel_g),
-                                   ("peak_heating", g_peak_heat, self._heat_w_cm2)):
+        for name in _OBSERVABLE:
             if trigger.event.name != name:
                 # the maxima that can be the largest are located, so the peak (the logged event
                 # and the metric) is exact even where density perturbations give many
-                out.append(PhaseEvent(Event(name, fn, direction=-1, terminal=False,
-                                            maximum_of=quantity), "record", name))
+                out.append(PhaseEvent(Event(name, self._rate_of(name), direction=-1,
+                                            terminal=False, maximum_of=self._observable(name)),
+                                      "record", name))
         return out
 
 

@@ -56,11 +56,18 @@ from ..vehicles.helicopter import (
     rotor_state,
     rotor_state_mode_b,
 )
-from ..vehicles.inflow import in_vrs, vrs_penetration
+from ..vehicles.inflow import vrs_penetration
 from ..vehicles.spec import VehicleSpec
 from . import guards
 from . import guidance as gd
-from .dynamics import Array, CaseContext, air_data, drag_accel, local_up_east_north
+from .dynamics import (
+    Array,
+    CaseContext,
+    air_data,
+    air_data_at,
+    drag_accel,
+    local_up_east_north,
+)
 
 # state rows
 IX_BS_POS = slice(7, 10)
@@ -102,7 +109,7 @@ def governor(omega: Array, integ: Array, omega_ref: Array, kp: Array, ki: Array,
     """PI rotor-speed governor with clamping anti-windup: (motor torque, d integral/dt)."""
     e = omega_ref - omega
     tau_cmd = kp * e + ki * integ
-    tau_m = np.clip(tau_cmd, -tau_lim, tau_lim)
+    tau_m = np.minimum(np.maximum(tau_cmd, -tau_lim), tau_lim)
     wind = ((tau_cmd > tau_lim) & (e > 0.0)) | ((tau_cmd < -tau_lim) & (e < 0.0))
     return tau_m, np.where(wind, 0.0, e)
 
@@ -131,6 +138,7 @@ class HeliEval:
     alt_agl: Array
     separation: Array
     in_vrs: Array
+    vrs_pen: Array  # signed depth into the N-X band (> 0 inside), see vrs_penetration
     tip_mach: Array
     tau_motor: Array
     bs_alt_agl: Array
@@ -176,8 +184,9 @@ class HeliFlightPhase(Phase):
         p = lambda name: ctx.params[name][lanes]  # noqa: E731
         rp = self.rp
         r = y[0:3]
-        up, east, north, _ = local_up_east_north(r)
-        ad = air_data(y, ctx, lanes)
+        frame = local_up_east_north(r)
+        up, east, north, _ = frame
+        ad = air_data_at(r, y[3:6], ctx, lanes, frame)
         omega = y[IX_OMEGA]
         n = gd.tilt_to_axis(y[IX_TILT_E], y[IX_TILT_N], up, east, north)
         va = ad.v_air
@@ -193,7 +202,7 @@ class HeliFlightPhase(Phase):
         v_h_brake = np.sqrt(np.maximum(p("heli_ct_sigma_brake"), 1e-9) * rp.solidity
                             * tip * tip / 2.0)
         cmd = self.command(t, y, ctx, lanes, ad, up, east, north, v_h_brake)
-        c_cmd = np.clip(cmd.ct_sigma, 0.0, ct_max)
+        c_cmd = np.minimum(np.maximum(cmd.ct_sigma, 0.0), ct_max)
         if self.heli.control_mode == "A":
             rs = rotor_state(rp, c_cmd, omega, rho, vx, vz, f, k, cd, tau_max)
         else:
@@ -224,10 +233,7 @@ class HeliFlightPhase(Phase):
         dy[3:6] = (planet.gravity(r) + planet.rotating_frame_acceleration(r, y[3:6], OMEGA_MARS)
                    + acc)
         # backshell + chute
-        yb = np.zeros((7, y.shape[1]))
-        yb[0:3] = y[IX_BS_POS]
-        yb[3:6] = y[IX_BS_VEL]
-        adb = air_data(yb, ctx, lanes)
+        adb = air_data_at(y[IX_BS_POS], y[IX_BS_VEL], ctx, lanes)
         area = self.chute.cd(adb.mach, p("chute_cd_scale")) * self.chute.s0_m2 \
             + self.backshell_cda
         accb = drag_accel(adb, area, p("backshell_release_mass_kg"))
@@ -250,7 +256,9 @@ class HeliFlightPhase(Phase):
         dy[IX_TILT_E] = dte
         dy[IX_TILT_N] = dtn
         # monitors
-        vrs = np.asarray(in_vrs(rs.vx_hat, rs.vz_hat), dtype=bool) & (rs.thrust > 1e-6)
+        # inside the N-X band <=> penetration > 0 (the same comparisons, see inflow.in_vrs)
+        pen = np.asarray(vrs_penetration(rs.vx_hat, rs.vz_hat), dtype=float)
+        vrs = (pen > 0.0) & (rs.thrust > 1e-6)
         dy[IX_VRS_T] = vrs.astype(float)
         dy[IX_SAT_T] = rs.saturated.astype(float)
         if cmd.hover_active:
@@ -270,7 +278,7 @@ class HeliFlightPhase(Phase):
         mtip = (tip + vx) / ad.a
         return HeliEval(dy=dy, rs=rs, n=n, v_air=va, vx=vx, vz=vz, alt_agl=ad.alt_agl_m,
                         bs_above=adb.alt_m - ad.alt_m, rho=rho,
-                        separation=sep, in_vrs=vrs, tip_mach=mtip, tau_motor=tau_m,
+                        separation=sep, in_vrs=vrs, vrs_pen=pen, tip_mach=mtip, tau_motor=tau_m,
                         bs_alt_agl=adb.alt_agl_m)
 
     # ---- Phase hooks -------------------------------------------------------------------
@@ -295,9 +303,7 @@ class HeliFlightPhase(Phase):
         return {"omega": y[IX_OMEGA], "torque_rotor": ev.rs.torque_rotor,
                 "ct_sigma": ev.rs.ct_sigma, "power_w": ev.rs.power,
                 "neg_separation": np.where(closing | passing, -ev.separation, -np.inf),
-                "vrs_penetration": np.where(ev.rs.thrust > 1e-6,
-                                            vrs_penetration(ev.rs.vx_hat, ev.rs.vz_hat),
-                                            -np.inf),
+                "vrs_penetration": np.where(ev.rs.thrust > 1e-6, ev.vrs_pen, -np.inf),
                 guards.key("rotor_advance_ratio"): guards.advance_ratio_excess(ev.rs.mu),
                 guards.key("atmosphere_grid"): guards.grid_excess(
                     gd.norm(y[0:3]) - R_AREOID, ctx.atmosphere.h0, ctx.atmosphere.h_top)}
@@ -391,8 +397,8 @@ class HeliFlightPhase(Phase):
                                   detail="helicopter reached the ground after hover"))
 
         def g_vrs_pen(t, y, ctx, lanes):
-            rs = self.evaluate(t, y, ctx, lanes).rs
-            pen = np.asarray(vrs_penetration(rs.vx_hat, rs.vz_hat), dtype=float)
+            ev = self.evaluate(t, y, ctx, lanes)
+            rs, pen = ev.rs, ev.vrs_pen
             # outside at the phase start, so a band entered at a phase boundary is logged
             started = t > ctx.p("_t_phase", lanes)
             return np.where((rs.thrust > 1e-6) & started, pen, -1.0)
@@ -474,6 +480,11 @@ class BrakingPhase(HeliFlightPhase):
         g = gd.norm(planet.gravity(y[0:3]))
         a_ref = np.maximum(0.8 * (thrust / p("heli_mass_kg") - g), 0.05)
         set_param(ctx, "_t_brake", lanes, t)
+        # per-lane constants of the guidance, converted once
+        az = np.radians(p("heli_divert_azimuth_deg"))
+        set_param(ctx, "_divert_sin_az", lanes, np.sin(az))
+        set_param(ctx, "_divert_cos_az", lanes, np.cos(az))
+        set_param(ctx, "_divert_tilt_rad", lanes, np.radians(p("heli_divert_tilt_deg")))
         set_param(ctx, "_brake_descent0", lanes, descent)
         set_param(ctx, "_brake_aref", lanes, a_ref)
         return y
@@ -481,7 +492,7 @@ class BrakingPhase(HeliFlightPhase):
     def command(self, t, y, ctx, lanes, ad, up, east, north, v_h_brake):
         p = lambda name: ctx.params[name][lanes]  # noqa: E731
         va = ad.v_air
-        heading = gd.heading_vector(np.radians(p("heli_divert_azimuth_deg")), east, north)
+        heading = p("_divert_sin_az") * east + p("_divert_cos_az") * north  # heading_vector
         if self.heli.guidance == "vrs_avoid":
             n_base = gd.brake_axis_alpha(va, np.radians(p("heli_alpha_safe_deg")), heading, up)
         else:
@@ -489,12 +500,12 @@ class BrakingPhase(HeliFlightPhase):
         rel = y[0:3] - y[IX_BS_POS]
         rel_h = gd.norm(rel - gd.dot(rel, up) * up)
         active = rel_h < p("heli_divert_offset_m")
-        tilt = np.radians(p("heli_divert_tilt_deg"))
+        tilt = p("_divert_tilt_rad")
         if self.heli.limits.mtip_check:
             # keep the divert's in-plane airspeed |Va| sin(tilt) inside the advancing-tip Mach
             # limit (0.01 margin): at MAD's Ω_max the hover tip Mach is already ~0.80
             v_allow = (p("heli_mtip_max") - 0.01) * ad.a - y[IX_OMEGA] * self.rp.radius
-            ratio = np.clip(v_allow / np.maximum(ad.speed_air, 1e-6), 0.0, 1.0)
+            ratio = np.minimum(np.maximum(v_allow / np.maximum(ad.speed_air, 1e-6), 0.0), 1.0)
             tilt = np.minimum(tilt, np.arcsin(ratio))
         n_cmd = gd.add_divert(n_base, heading, tilt, active)
         ref = np.maximum(p("_brake_descent0") - p("_brake_aref") * (t - p("_t_brake")), 0.0)
