@@ -469,6 +469,11 @@ class BrakingPhase(HeliFlightPhase):
     name = "heli_brake"
     max_duration_s = 600.0
 
+    def __init__(self, vehicle: VehicleSpec):
+        super().__init__(vehicle)
+        if self.heli.dt_brake_s is not None:
+            self.dt = self.heli.dt_brake_s
+
     def on_enter(self, t, y, ctx, lanes):
         p = lambda name: ctx.params[name][lanes]  # noqa: E731
         up = local_up_east_north(y[0:3])[0]
