@@ -252,20 +252,20 @@ class ProfileBatch:
     meta: dict = field(default_factory=dict)
 
     def __post_init__(self) -> None:
-        # One packed table for :meth:`sample`: a single gather per bracket end serves every
-        # field. Fields that are one column (shape (n_grid, 1) or broadcast with stride 0) pack
-        # as a shared (n_grid, F) table; per-case fields as (n_grid * n_cases, F), row
-        # i * n_cases + case.
+        # One packed, field-major table for :meth:`sample`: a gather per bracket end serves
+        # every field and yields contiguous (F, m) rows. Fields that are one column (shape
+        # (n_grid, 1) or broadcast with stride 0) pack as a shared (F, n_grid) table; per-case
+        # fields as (F, n_grid * n_cases), column i * n_cases + case.
         zeros = np.zeros_like(self.ln_rho)
         cols = [self.ln_rho, self.ln_p, self.T, self.u_east, self.v_north,
                 self.w_up if self.w_up is not None else zeros]
         shared = all(x.shape[1] == 1 or x.strides[1] == 0 for x in cols)
         if shared:
-            self._packed = np.stack([np.asarray(x[:, 0], dtype=float) for x in cols], axis=-1)
+            self._packed = np.stack([np.asarray(x[:, 0], dtype=float) for x in cols])
         else:
             ng, nc = self.ln_rho.shape
-            self._packed = np.stack([np.broadcast_to(x, (ng, nc)) for x in cols],
-                                    axis=-1).reshape(ng * nc, len(cols))
+            self._packed = np.stack([np.broadcast_to(x, (ng, nc)) for x in cols]).reshape(
+                len(cols), ng * nc)
         self._shared = shared
 
     @property
@@ -342,20 +342,21 @@ class ProfileBatch:
         c = self._lane_cols(lanes, h.size)
         if c is not None:
             c = c.reshape(-1)
+        # np.take gathers several times faster than fancy indexing
         if self._shared:
-            lo = self._packed[i]
-            hi = self._packed[i + 1]
+            lo = np.take(self._packed, i, axis=1)
+            hi = np.take(self._packed, i + 1, axis=1)
         else:
             k = i * self.n_cases + c
-            lo = self._packed[k]
-            hi = self._packed[k + self.n_cases]
+            lo = np.take(self._packed, k, axis=1)
+            hi = np.take(self._packed, k + self.n_cases, axis=1)
         # lo + w (hi - lo); packed fields 0-1 (ln rho, ln p) extend with the end slopes
         # outside the grid, fields 2-5 (T, winds) hold their end values (w clamped to [0, 1])
         vals = hi - lo
-        vals[:, :2] *= w[:, None]
-        vals[:, 2:] *= np.minimum(np.maximum(w, 0.0), 1.0)[:, None]
+        vals[:2] *= w
+        vals[2:] *= np.minimum(np.maximum(w, 0.0), 1.0)
         vals += lo
-        ln_rho, ln_p, T, u, v, wz = np.ascontiguousarray(vals.T)
+        ln_rho, ln_p, T, u, v, wz = vals
         rho = np.exp(ln_rho)
         p = np.exp(ln_p)
         a = np.sqrt(gamma_co2_mix(T) * p / rho)
