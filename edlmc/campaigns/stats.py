@@ -36,11 +36,11 @@ def wilson_interval(k: ArrayLike, n: ArrayLike, confidence: float = 0.95
     two-sided normal quantile of ``confidence``. NaN where n = 0.
     Example (Newcombe 1998, Table I): 81/263 → [0.2553, 0.3662] at 95 %.
     """
-    from scipy.stats import norm
+    from scipy.special import ndtri  # the normal quantile (scipy.stats.norm.ppf), light import
 
     k = np.asarray(k, dtype=float)
     n = np.asarray(n, dtype=float)
-    z = float(norm.ppf(0.5 + 0.5 * confidence))
+    z = float(ndtri(0.5 + 0.5 * confidence))
     with np.errstate(divide="ignore", invalid="ignore"):
         p = k / n
         denom = 1.0 + z * z / n

@@ -163,7 +163,11 @@ def lift_accel(ad: AirData, drag_area_m2: Array, lift_to_drag: Array, bank_rad: 
     up_perp = ad.up - np.sum(ad.up * vhat, axis=0) * vhat
     n_up = np.sqrt(np.sum(up_perp * up_perp, axis=0))
     up_perp = up_perp / np.where(n_up > 0.0, n_up, 1.0)
-    side = np.cross(vhat.T, up_perp.T).T
+    # side = vhat x up_perp, written out (the same products and differences as np.cross)
+    side = np.empty_like(vhat)
+    side[0] = vhat[1] * up_perp[2] - vhat[2] * up_perp[1]
+    side[1] = vhat[2] * up_perp[0] - vhat[0] * up_perp[2]
+    side[2] = vhat[0] * up_perp[1] - vhat[1] * up_perp[0]
     direction = np.cos(bank_rad) * up_perp + np.sin(bank_rad) * side
     mag = lift_to_drag * ad.q * drag_area_m2 / mass_kg
     return mag * direction

@@ -190,7 +190,7 @@ def rarefaction_weight(kn: ArrayLike, kn_continuum: float = KN_CONTINUUM,
     lo, hi = math.log10(kn_continuum), math.log10(kn_free_molecular)
     with np.errstate(divide="ignore", invalid="ignore"):
         s = (np.log10(np.maximum(k, 1e-300)) - lo) / (hi - lo)
-    s = np.clip(s, 0.0, 1.0)
+    s = np.minimum(np.maximum(s, 0.0), 1.0)  # np.clip, without its call overhead
     w = np.sin(0.5 * np.pi * s) ** 2
     return np.where(np.isnan(k), np.nan, w)
 

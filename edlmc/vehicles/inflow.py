@@ -291,14 +291,18 @@ def vrs_boundaries(vx_hat: ArrayLike) -> VRSBoundaries:
     The N-X band closes at (0.95, −0.975).
     """
     x = np.abs(np.asarray(vx_hat, dtype=float))
-    s = np.clip(1.0 - (x / V_XM) ** 2, 0.0, None)
-    mid = 0.5 * (V_ZN + V_ZX)
-    half = 0.5 * (V_ZN - V_ZX)
-    n = mid + half * s ** 0.2
-    xx = mid - half * s ** 1.5
+    n, xx = _nx_boundaries(x)
     e = V_ZE + (xx - V_ZX)
     d = np.full_like(x, V_ZD)
     return VRSBoundaries(_out(d), _out(n), _out(xx), _out(e))
+
+
+def _nx_boundaries(x: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """(V_zN', V_zX') at |V̂x| = ``x`` (see :func:`vrs_boundaries`)."""
+    s = np.maximum(1.0 - (x / V_XM) ** 2, 0.0)
+    mid = 0.5 * (V_ZN + V_ZX)
+    half = 0.5 * (V_ZN - V_ZX)
+    return mid + half * s ** 0.2, mid - half * s ** 1.5
 
 
 def vrs_upper_boundary(vx_hat: ArrayLike) -> FloatArray:
@@ -326,10 +330,15 @@ def vrs_penetration(vx_hat: ArrayLike, vz_hat: ArrayLike) -> FloatArray:
     Outside the region, or for V̂x >= V_xM, it is <= 0 (for V̂x >= V_xM: −(V̂x − V_xM), a
     distance-like negative number, so the metric stays continuous enough to log).
     """
-    x, z = _arrays(vx_hat, vz_hat)
-    x = np.abs(x)
-    b = vrs_boundaries(x)
-    depth = np.minimum(b.n - z, z - b.x)
+    if (isinstance(vx_hat, np.ndarray) and isinstance(vz_hat, np.ndarray)
+            and vx_hat.dtype == np.float64 and vz_hat.dtype == np.float64
+            and vx_hat.shape == vz_hat.shape):
+        x, z = np.abs(vx_hat), vz_hat  # the simulation's per-step call: no copies
+    else:
+        x, z = _arrays(vx_hat, vz_hat)
+        x = np.abs(x)
+    b_n, b_x = _nx_boundaries(x)
+    depth = np.minimum(b_n - z, z - b_x)
     depth = np.where(x < V_XM, depth, -np.maximum(x - V_XM, 0.0) + np.minimum(depth, 0.0))
     return _out(np.asarray(depth, dtype=float))
 
