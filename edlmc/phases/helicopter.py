@@ -167,7 +167,10 @@ class HeliFlightPhase(Phase):
 
     # ---- guidance (override) ---------------------------------------------------------------
     def command(self, t: Array, y: Array, ctx: CaseContext, lanes: Array, ad, up: Array,
-                east: Array, north: Array, v_h_brake: Array) -> Command:
+                east: Array, north: Array, v_h_brake: Array, n_act: Array, g_vec: Array,
+                drag: Array) -> Command:
+        """Guidance at the lanes' states; ``n_act`` is the current thrust axis, ``g_vec`` the
+        gravitational acceleration and ``drag`` the fuselage drag force [N] at the helicopter."""
         raise NotImplementedError
 
     # ---- shared evaluation ---------------------------------------------------------------
@@ -201,7 +204,10 @@ class HeliFlightPhase(Phase):
         tip = omega * rp.radius
         v_h_brake = np.sqrt(np.maximum(p("heli_ct_sigma_brake"), 1e-9) * rp.solidity
                             * tip * tip / 2.0)
-        cmd = self.command(t, y, ctx, lanes, ad, up, east, north, v_h_brake)
+        speed = ad.speed_air
+        drag = -0.5 * rp.fuselage_cd * rho * rp.fuselage_area * speed * va
+        g_h = planet.gravity(r)
+        cmd = self.command(t, y, ctx, lanes, ad, up, east, north, v_h_brake, n, g_h, drag)
         c_cmd = np.minimum(np.maximum(cmd.ct_sigma, 0.0), ct_max)
         if self.heli.control_mode == "A":
             rs = rotor_state(rp, c_cmd, omega, rho, vx, vz, f, k, cd, tau_max)
@@ -225,13 +231,10 @@ class HeliFlightPhase(Phase):
                              "vz_hat", "torque", "torque_rotor", "power", "theta75"):
                     setattr(rs, name, np.where(over, getattr(rs_max, name), getattr(rs, name)))
         # forces on the helicopter
-        speed = ad.speed_air
-        drag = -0.5 * rp.fuselage_cd * rho * rp.fuselage_area * speed * va
         acc = (rs.thrust * n + drag) / mass
         dy = np.zeros_like(y)
         dy[0:3] = y[3:6]
-        dy[3:6] = (planet.gravity(r) + planet.rotating_frame_acceleration(r, y[3:6], OMEGA_MARS)
-                   + acc)
+        dy[3:6] = (g_h + planet.rotating_frame_acceleration(r, y[3:6], OMEGA_MARS) + acc)
         # backshell + chute
         adb = air_data_at(y[IX_BS_POS], y[IX_BS_VEL], ctx, lanes)
         area = self.chute.cd(adb.mach, p("chute_cd_scale")) * self.chute.s0_m2 \
@@ -449,10 +452,10 @@ class SeparationCoastPhase(HeliFlightPhase):
                 out.append((m, "release_out_of_envelope", f"heli_release {limit(i)}"))
         return out
 
-    def command(self, t, y, ctx, lanes, ad, up, east, north, v_h_brake):
-        n_hold = gd.tilt_to_axis(y[IX_TILT_E], y[IX_TILT_N], up, east, north)
+    def command(self, t, y, ctx, lanes, ad, up, east, north, v_h_brake, n_act, g_vec,
+                drag):
         z = np.zeros(lanes.size)
-        return Command(n_cmd=n_hold, ct_sigma=z, descent_ref=z, vz_gain=z)
+        return Command(n_cmd=n_act, ct_sigma=z, descent_ref=z, vz_gain=z)  # attitude held
 
     def events(self, ctx: CaseContext) -> Sequence[PhaseEvent]:
         def g_done(t, y, ctx, lanes):
@@ -494,7 +497,8 @@ class BrakingPhase(HeliFlightPhase):
         set_param(ctx, "_brake_aref", lanes, a_ref)
         return y
 
-    def command(self, t, y, ctx, lanes, ad, up, east, north, v_h_brake):
+    def command(self, t, y, ctx, lanes, ad, up, east, north, v_h_brake, n_act, g_vec,
+                drag):
         p = lambda name: ctx.params[name][lanes]  # noqa: E731
         va = ad.v_air
         heading = p("_divert_sin_az") * east + p("_divert_cos_az") * north  # heading_vector
@@ -550,20 +554,18 @@ class HoverCapturePhase(HeliFlightPhase):
         y[IX_AIR_DISP] = 0.0
         return y
 
-    def command(self, t, y, ctx, lanes, ad, up, east, north, v_h_brake):
+    def command(self, t, y, ctx, lanes, ad, up, east, north, v_h_brake, n_act, g_vec,
+                drag):
         p = lambda name: ctx.params[name][lanes]  # noqa: E731
-        r = y[0:3]
         # hover is air-relative (spec §6): the hold point moves with the air at the helicopter,
         # so the position error is the air-relative displacement since capture entry. (A hold
         # point drifting at the capture-entry wind left a steady air speed of K_v/K_p times
         # the wind change after descending through shear, and the case never met the hover
         # criterion: found on mad-highlands cases stuck for the 600 s phase limit.)
         rp = self.rp
-        drag = -0.5 * rp.fuselage_cd * ad.rho * rp.fuselage_area * ad.speed_air * ad.v_air
-        t_vec = gd.hover_capture_thrust(ad.v_air, y[IX_AIR_DISP], up, planet.gravity(r), drag,
+        t_vec = gd.hover_capture_thrust(ad.v_air, y[IX_AIR_DISP], up, g_vec, drag,
                                         p("heli_mass_kg"), p("heli_kv"), p("heli_kp"))
         n_cmd = gd.unit(t_vec, up)
-        n_act = gd.tilt_to_axis(y[IX_TILT_E], y[IX_TILT_N], up, east, north)
         tip = y[IX_OMEGA] * rp.radius
         denom = rp.solidity * ad.rho * rp.disk_area * tip * tip
         c = np.maximum(gd.dot(t_vec, n_act), 0.0) / np.maximum(denom, 1e-12)
