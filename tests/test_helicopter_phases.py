@@ -138,12 +138,13 @@ def test_paper_reproduction_mode_a(paper_a) -> None:
 
 
 def test_helicopter_step_halving_moves_nothing(paper_a) -> None:
-    """The default steps (20 ms, braking 40 ms) are converged: halving them moves the altitude
-    loss by < 5 cm and the VRS and hover events by < 5 ms (mad.toml [helicopter] dt_s,
-    dt_brake_s)."""
-    assert MAD.helicopter.dt_s == 0.02 and MAD.helicopter.dt_brake_s == 0.04
-    res_half, _ = fly(vehicle_with(recontact_check=False, dt_s=0.01, dt_brake_s=0.02), PAPER,
-                      record_every=0)
+    """The default steps (20 ms, braking and approach 40 ms) are converged: halving them moves
+    the altitude loss by < 5 cm and the VRS and hover events by < 5 ms (mad.toml [helicopter]
+    dt_s, dt_brake_s, dt_approach_s)."""
+    h = MAD.helicopter
+    assert (h.dt_s, h.dt_brake_s, h.dt_approach_s) == (0.02, 0.04, 0.04)
+    res_half, _ = fly(vehicle_with(recontact_check=False, dt_s=0.01, dt_brake_s=0.02,
+                                   dt_approach_s=0.02), PAPER, record_every=0)
     res = paper_a[0]
     loss = res.metrics["alt_loss_release_to_hover_m"][0]
     assert abs(res_half.metrics["alt_loss_release_to_hover_m"][0] - loss) < 0.05

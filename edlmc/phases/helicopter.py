@@ -1,4 +1,5 @@
-"""Helicopter flight after release: separation coast, braking, hover capture, hover hold.
+"""Helicopter flight after release: separation coast, braking, hover approach and capture,
+hover hold.
 
 Two bodies share the case's atmosphere column (spec helicopter.md §7, atmosphere §8.2):
 
@@ -28,9 +29,11 @@ torque from a PI governor on Ω (the paper's PI controller keeping the tip speed
 Guidance (spec §5.2, §7; all per-case parameters): separation coast at zero thrust (Mode A
 C_T/σ = 0, i.e. the collective set for zero thrust — the paper's "negative collective at
 deployment"), then braking (α = 90° or VRS-avoiding α_safe) with a lateral divert toward a
-heading while the horizontal offset from the backshell is small, then PD hover capture, the
-``hover`` event (spec §6 criteria sustained), and a hover hold until the backshell has
-passed below (so a backshell falling onto a hovering helicopter is still seen).
+heading while the horizontal offset from the backshell is small, then PD hover capture (its
+start, until the air speed is below twice the hover speed, flown as ``heli_approach`` at a
+coarser step: a step schedule, not a different law), the ``hover`` event (spec §6 criteria
+sustained), and a hover hold until the backshell has passed below (so a backshell falling
+onto a hovering helicopter is still seen).
 
 Failures: ``recontact`` (separation below the minimum once it has first opened beyond it, or
 bodies touching before it ever opened; d = |r_h − r_b| − (R_backshell + R_rotor)),
@@ -547,7 +550,14 @@ class HoverCapturePhase(HeliFlightPhase):
     name = "heli_capture"
     max_duration_s = 600.0
 
+    def __init__(self, vehicle: VehicleSpec, after_approach: bool = False):
+        super().__init__(vehicle)
+        #: continue a :class:`HoverApproachPhase` (keep its hold point and capture start)
+        self.after_approach = after_approach
+
     def on_enter(self, t, y, ctx, lanes):
+        if self.after_approach:
+            return y
         set_param(ctx, "_t_phase_capture", lanes, t)
         y = y.copy()
         y[IX_HOVER_T] = 0.0
@@ -578,6 +588,32 @@ class HoverCapturePhase(HeliFlightPhase):
             return y[IX_HOVER_T] - ctx.p("heli_hover_sustain_s", lanes)
 
         return [PhaseEvent(Event("hover", g_hover, direction=1), "exit", "hover"),
+                *self.common_events(ctx)]
+
+
+class HoverApproachPhase(HoverCapturePhase):
+    """The start of hover capture, until the air speed is below twice the hover speed: the
+    same PD law, state and hold point, at the coarser ``dt_approach_s``. The hover criteria
+    cannot hold yet (air speed above the hover speed), so the step-size error of the hover
+    timer does not arise here; :class:`HoverCapturePhase` then continues at ``dt_s``. (A
+    helicopter that cannot hover, sinking for a minute at full thrust, flies this phase.)"""
+
+    name = "heli_approach"
+
+    def __init__(self, vehicle: VehicleSpec):
+        super().__init__(vehicle)
+        if self.heli.dt_approach_s is not None:
+            self.dt = self.heli.dt_approach_s
+
+    def events(self, ctx: CaseContext) -> Sequence[PhaseEvent]:
+        def g_slow(t, y, ctx, lanes):
+            speed = gd.norm(self.evaluate(t, y, ctx, lanes).v_air)
+            # also crosses 1 ms after entry for a lane that enters already slow
+            return np.minimum(2.0 * ctx.p("heli_hover_speed_mps", lanes) - speed,
+                              t - ctx.p("_t_phase", lanes) - 1e-3)
+
+        return [PhaseEvent(Event("approach_done", g_slow, direction=1), "exit",
+                           "_approach_done"),
                 *self.common_events(ctx)]
 
 
@@ -635,6 +671,7 @@ def release_transition(phase: HeliFlightPhase, t: Array, y: Array, ctx: CaseCont
 
 
 def flight_phases(vehicle: VehicleSpec) -> list[Phase]:
-    """Post-release phases: coast (release) → braking → hover capture → hover hold."""
-    return [SeparationCoastPhase(vehicle), BrakingPhase(vehicle), HoverCapturePhase(vehicle),
-            HoverHoldPhase(vehicle)]
+    """Post-release phases: coast (release) → braking → hover approach → hover capture →
+    hover hold."""
+    return [SeparationCoastPhase(vehicle), BrakingPhase(vehicle), HoverApproachPhase(vehicle),
+            HoverCapturePhase(vehicle, after_approach=True), HoverHoldPhase(vehicle)]

@@ -187,6 +187,9 @@ class HelicopterSpec:
     dt_s: float = num(0.01, 1e-4, 0.05, "s")
     #: RK4 step of the braking phase [s]; unset: ``dt_s``
     dt_brake_s: float | None = num(None, 1e-4, 0.1, "s")
+    #: RK4 step of the hover approach (capture until the air speed is below twice the hover
+    #: speed) [s]; unset: ``dt_s``
+    dt_approach_s: float | None = num(None, 1e-4, 0.1, "s")
     #: RK4 step of the attached (extraction, spin-up) phases [s]
     dt_attached_s: float = num(0.02, 1e-4, 1.0, "s")
     extraction: ExtractionSpec = field(default_factory=ExtractionSpec)
