@@ -43,6 +43,7 @@ bodies touching before it ever opened; d = |r_h − r_b| − (R_backshell + R_ro
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -64,6 +65,7 @@ from ..vehicles.spec import VehicleSpec
 from . import guards
 from . import guidance as gd
 from .dynamics import (
+    AirData,
     Array,
     CaseContext,
     air_data,
@@ -190,9 +192,8 @@ class HeliFlightPhase(Phase):
         p = lambda name: ctx.params[name][lanes]  # noqa: E731
         rp = self.rp
         r = y[0:3]
-        frame = local_up_east_north(r)
+        frame, ad, adb, (g_h, g_b), (rot_h, rot_b) = _two_bodies(y, ctx, lanes)
         up, east, north, _ = frame
-        ad = air_data_at(r, y[3:6], ctx, lanes, frame)
         omega = y[IX_OMEGA]
         n = gd.tilt_to_axis(y[IX_TILT_E], y[IX_TILT_N], up, east, north)
         va = ad.v_air
@@ -209,7 +210,6 @@ class HeliFlightPhase(Phase):
                             * tip * tip / 2.0)
         speed = ad.speed_air
         drag = -0.5 * rp.fuselage_cd * rho * rp.fuselage_area * speed * va
-        g_h = planet.gravity(r)
         cmd = self.command(t, y, ctx, lanes, ad, up, east, north, v_h_brake, n, g_h, drag)
         c_cmd = np.minimum(np.maximum(cmd.ct_sigma, 0.0), ct_max)
         if self.heli.control_mode == "A":
@@ -237,17 +237,14 @@ class HeliFlightPhase(Phase):
         acc = (rs.thrust * n + drag) / mass
         dy = np.zeros_like(y)
         dy[0:3] = y[3:6]
-        dy[3:6] = (g_h + planet.rotating_frame_acceleration(r, y[3:6], OMEGA_MARS) + acc)
+        dy[3:6] = (g_h + rot_h + acc)
         # backshell + chute
-        adb = air_data_at(y[IX_BS_POS], y[IX_BS_VEL], ctx, lanes)
         area = self.chute.cd(adb.mach, p("chute_cd_scale")) * self.chute.s0_m2 \
             + self.backshell_cda
         accb = drag_accel(adb, area, p("backshell_release_mass_kg"))
         rb, vb = y[IX_BS_POS], y[IX_BS_VEL]
         dy[IX_BS_POS] = vb
-        dy[IX_BS_VEL] = (planet.gravity(rb) + planet.rotating_frame_acceleration(rb, vb,
-                                                                                  OMEGA_MARS)
-                         + accb)
+        dy[IX_BS_VEL] = (g_b + rot_b + accb)
         # rotor speed and governor
         tau_lim = motor_torque_limit(self.heli, tau_max)
         tau_m, dint = governor(omega, y[IX_PI], p("heli_omega_cmd"), p("heli_pi_kp"),
@@ -636,6 +633,28 @@ class HoverHoldPhase(HoverCapturePhase):
         return [PhaseEvent(Event("backshell_clear", g_clear, direction=1), "end",
                            "_backshell_clear"),
                 *self.common_events(ctx, before_hover=False)]
+
+
+def _split_air(ad: AirData, m: int) -> tuple[AirData, AirData]:
+    fields = [f.name for f in dataclasses.fields(AirData)]
+    return (AirData(**{k: getattr(ad, k)[..., :m] for k in fields}),
+            AirData(**{k: getattr(ad, k)[..., m:] for k in fields}))
+
+
+def _two_bodies(y: Array, ctx: CaseContext, lanes: Array):
+    """Helicopter (rows 0-5) and backshell (rows 7-12) in one pass over 2m columns (each
+    column's arithmetic is its own, so the same numbers as two passes, with half the per-call
+    cost): the helicopter's local frame, both bodies' air data, gravity and rotating-frame
+    accelerations."""
+    m = lanes.size
+    r2 = np.concatenate((y[0:3], y[IX_BS_POS]), axis=1)
+    v2 = np.concatenate((y[3:6], y[IX_BS_VEL]), axis=1)
+    frame2 = local_up_east_north(r2)
+    ad_h, ad_b = _split_air(air_data_at(r2, v2, ctx, np.concatenate((lanes, lanes)), frame2), m)
+    g2 = planet.gravity(r2)
+    rot2 = planet.rotating_frame_acceleration(r2, v2, OMEGA_MARS)
+    frame = tuple(x[..., :m] for x in frame2)
+    return frame, ad_h, ad_b, (g2[:, :m], g2[:, m:]), (rot2[:, :m], rot2[:, m:])
 
 
 def release_transition(phase: HeliFlightPhase, t: Array, y: Array, ctx: CaseContext,
