@@ -22,7 +22,7 @@ test: $(STAMP)
 lint: $(STAMP)
 	$(VENV)/bin/ruff check edlmc tests benchmarks tools
 
-# Main job: the mad-highlands Monte Carlo (200 cases per elevation, -2..+8 km MOLA, ~1.5 min on
+# Main job: the mad-highlands Monte Carlo (200 cases per elevation, -2..+8 km MOLA, ~1 min on
 # 2 cores), its feasibility summary and its report (RUN/report/index.html). Large chunks
 # amortise the per-batch cost; the campaign file's own size is 1,000 cases per elevation.
 CASES ?= 200
