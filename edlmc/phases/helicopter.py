@@ -68,6 +68,7 @@ from .dynamics import (
     AirData,
     Array,
     CaseContext,
+    StateMemo,
     air_data,
     air_data_at,
     drag_accel,
@@ -167,7 +168,7 @@ class HeliFlightPhase(Phase):
         self.dt = self.heli.dt_s
         self.chute = vehicle.parachute_model()
         self.backshell_cda = vehicle.backshell.cd * vehicle.backshell_area_m2
-        self._cache: tuple | None = None
+        self._memo = StateMemo()
         inflow_table(self.rp.xe_closure, self.rp.attenuation)  # build the table up front
 
     # ---- guidance (override) ---------------------------------------------------------------
@@ -180,13 +181,9 @@ class HeliFlightPhase(Phase):
 
     # ---- shared evaluation ---------------------------------------------------------------
     def evaluate(self, t: Array, y: Array, ctx: CaseContext, lanes: Array) -> HeliEval:
-        c = self._cache
-        if (c is not None and c[0] is t and c[1] is y and c[2] is lanes
-                and np.array_equal(c[3], y) and np.array_equal(c[4], t)):
-            return c[5]
-        ev = self._evaluate(t, y, ctx, lanes)
-        self._cache = (t, y, lanes, y.copy(), t.copy(), ev)
-        return ev
+        """The helicopter physics at ``(t, y)``, memoised: the step-end events, observables and
+        the next step's first stage share one evaluation."""
+        return self._memo.get(t, y, lanes, lambda: self._evaluate(t, y, ctx, lanes))
 
     def _evaluate(self, t: Array, y: Array, ctx: CaseContext, lanes: Array) -> HeliEval:
         p = lambda name: ctx.params[name][lanes]  # noqa: E731
@@ -635,10 +632,12 @@ class HoverHoldPhase(HoverCapturePhase):
                 *self.common_events(ctx, before_hover=False)]
 
 
+_AIR_FIELDS = tuple(f.name for f in dataclasses.fields(AirData))
+
+
 def _split_air(ad: AirData, m: int) -> tuple[AirData, AirData]:
-    fields = [f.name for f in dataclasses.fields(AirData)]
-    return (AirData(**{k: getattr(ad, k)[..., :m] for k in fields}),
-            AirData(**{k: getattr(ad, k)[..., m:] for k in fields}))
+    return (AirData(**{k: getattr(ad, k)[..., :m] for k in _AIR_FIELDS}),
+            AirData(**{k: getattr(ad, k)[..., m:] for k in _AIR_FIELDS}))
 
 
 def _two_bodies(y: Array, ctx: CaseContext, lanes: Array):
