@@ -14,7 +14,7 @@ the site elevation).
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from typing import Any
 
 import numpy as np
@@ -102,6 +102,9 @@ class AirData:
     up: Array
 
 
+_AIR_FIELDS = tuple(f.name for f in fields(AirData))
+
+
 def local_up_east_north(r: Array) -> tuple[Array, Array, Array, Array]:
     """Unit up, east, north vectors and radius at planet-fixed positions ``r`` (3, m)."""
     rn = np.sqrt(r[0] * r[0] + r[1] * r[1] + r[2] * r[2])
@@ -142,6 +145,28 @@ def air_data_at(r: Array, v: Array, ctx: CaseContext, lanes: Array,
     return AirData(alt_m=alt, alt_agl_m=alt - ctx.site_elevation_m[lanes], rho=atm["rho"],
                    a=atm["a"], T=atm["T"], v_air=v_air, speed_air=speed,
                    mach=speed / atm["a"], q=0.5 * atm["rho"] * speed * speed, up=up)
+
+
+def air_data_pair(r_a: Array, v_a: Array, r_b: Array, v_b: Array, ctx: CaseContext,
+                  lanes: Array) -> tuple[tuple[Array, Array, Array, Array],
+                                         tuple[AirData, AirData],
+                                         tuple[Array, Array], tuple[Array, Array]]:
+    """Two bodies flying the same lanes (helicopter and backshell) in one pass over 2m columns:
+    body a's local frame, both bodies' air data, gravity and rotating-frame accelerations
+    (each pair ``(a, b)``). Every column's arithmetic is its own, so the numbers are those of
+    two separate passes, at half the per-call cost."""
+    m = lanes.size
+    r2 = np.concatenate((r_a, r_b), axis=1)
+    v2 = np.concatenate((v_a, v_b), axis=1)
+    frame2 = local_up_east_north(r2)
+    ad2 = air_data_at(r2, v2, ctx, np.concatenate((lanes, lanes)), frame2)
+    ads = tuple(AirData(**{k: getattr(ad2, k)[..., part] for k in _AIR_FIELDS})
+                for part in (slice(0, m), slice(m, None)))
+    g2 = planet.gravity(r2)
+    rot2 = planet.rotating_frame_acceleration(r2, v2, OMEGA_MARS)
+    frame = tuple(x[..., :m] for x in frame2)
+    return (frame, ads,  # type: ignore[return-value]
+            (g2[:, :m], g2[:, m:]), (rot2[:, :m], rot2[:, m:]))
 
 
 def drag_accel(ad: AirData, drag_area_m2: Array, mass_kg: Array) -> Array:

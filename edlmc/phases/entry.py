@@ -122,17 +122,15 @@ class EntryPhase(Phase):
     def rhs(self, t: Array, y: Array, ctx: CaseContext, lanes: Array) -> Array:
         return self.evaluate(t, y, ctx, lanes).dy
 
-    def _rates(self, t: Array, y: Array, ctx: CaseContext, lanes: Array) -> EntryEval:
-        """d/dt of the observables along the trajectory, by a central difference of
-        ±ε·(dy/dt) (one pair of evaluations serves both peak events); fields as
-        :class:`EntryEval`, only the observables meaningful."""
-        def compute() -> EntryEval:
+    def _rates(self, t: Array, y: Array, ctx: CaseContext, lanes: Array) -> dict[str, Array]:
+        """d/dt of the observables (:data:`_OBSERVABLE` fields) along the trajectory, by a
+        central difference of ±ε·(dy/dt); one pair of evaluations serves both peak events."""
+        def compute() -> dict[str, Array]:
             f = self.evaluate(t, y, ctx, lanes).dy
             hi = self._evaluate(y + _RATE_EPS_S * f, ctx, lanes)
             lo = self._evaluate(y - _RATE_EPS_S * f, ctx, lanes)
-            two_eps = 2.0 * _RATE_EPS_S
-            return EntryEval(ad=hi.ad, dy=f, decel_g=(hi.decel_g - lo.decel_g) / two_eps,
-                             heat_w_cm2=(hi.heat_w_cm2 - lo.heat_w_cm2) / two_eps)
+            return {k: (getattr(hi, k) - getattr(lo, k)) / (2.0 * _RATE_EPS_S)
+                    for k in _OBSERVABLE.values()}
 
         return self._rate_memo.get(None, y, lanes, compute)
 
@@ -142,7 +140,7 @@ class EntryPhase(Phase):
 
     def _rate_of(self, name: str) -> Callable[[Array, Array, CaseContext, Array], Array]:
         field_name = _OBSERVABLE[name]
-        return lambda t, y, ctx, lanes: getattr(self._rates(t, y, ctx, lanes), field_name)
+        return lambda t, y, ctx, lanes: self._rates(t, y, ctx, lanes)[field_name]
 
     def observe(self, t: Array, y: Array, ctx: CaseContext, lanes: Array) -> dict[str, Array]:
         ev = self.evaluate(t, y, ctx, lanes)

@@ -43,14 +43,13 @@ bodies touching before it ever opened; d = |r_h − r_b| − (R_backshell + R_ro
 
 from __future__ import annotations
 
-import dataclasses
 from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
 from .. import planet
-from ..constants import OMEGA_MARS, R_AREOID
+from ..constants import R_AREOID
 from ..executive import Phase, PhaseEvent
 from ..integrate import Event
 from ..vehicles.helicopter import (
@@ -65,12 +64,11 @@ from ..vehicles.spec import VehicleSpec
 from . import guards
 from . import guidance as gd
 from .dynamics import (
-    AirData,
     Array,
     CaseContext,
     StateMemo,
     air_data,
-    air_data_at,
+    air_data_pair,
     drag_accel,
     local_up_east_north,
 )
@@ -189,7 +187,8 @@ class HeliFlightPhase(Phase):
         p = lambda name: ctx.params[name][lanes]  # noqa: E731
         rp = self.rp
         r = y[0:3]
-        frame, ad, adb, (g_h, g_b), (rot_h, rot_b) = _two_bodies(y, ctx, lanes)
+        frame, (ad, adb), (g_h, g_b), (rot_h, rot_b) = air_data_pair(
+            y[0:3], y[3:6], y[IX_BS_POS], y[IX_BS_VEL], ctx, lanes)
         up, east, north, _ = frame
         omega = y[IX_OMEGA]
         n = gd.tilt_to_axis(y[IX_TILT_E], y[IX_TILT_N], up, east, north)
@@ -630,30 +629,6 @@ class HoverHoldPhase(HoverCapturePhase):
         return [PhaseEvent(Event("backshell_clear", g_clear, direction=1), "end",
                            "_backshell_clear"),
                 *self.common_events(ctx, before_hover=False)]
-
-
-_AIR_FIELDS = tuple(f.name for f in dataclasses.fields(AirData))
-
-
-def _split_air(ad: AirData, m: int) -> tuple[AirData, AirData]:
-    return (AirData(**{k: getattr(ad, k)[..., :m] for k in _AIR_FIELDS}),
-            AirData(**{k: getattr(ad, k)[..., m:] for k in _AIR_FIELDS}))
-
-
-def _two_bodies(y: Array, ctx: CaseContext, lanes: Array):
-    """Helicopter (rows 0-5) and backshell (rows 7-12) in one pass over 2m columns (each
-    column's arithmetic is its own, so the same numbers as two passes, with half the per-call
-    cost): the helicopter's local frame, both bodies' air data, gravity and rotating-frame
-    accelerations."""
-    m = lanes.size
-    r2 = np.concatenate((y[0:3], y[IX_BS_POS]), axis=1)
-    v2 = np.concatenate((y[3:6], y[IX_BS_VEL]), axis=1)
-    frame2 = local_up_east_north(r2)
-    ad_h, ad_b = _split_air(air_data_at(r2, v2, ctx, np.concatenate((lanes, lanes)), frame2), m)
-    g2 = planet.gravity(r2)
-    rot2 = planet.rotating_frame_acceleration(r2, v2, OMEGA_MARS)
-    frame = tuple(x[..., :m] for x in frame2)
-    return frame, ad_h, ad_b, (g2[:, :m], g2[:, m:]), (rot2[:, :m], rot2[:, m:])
 
 
 def release_transition(phase: HeliFlightPhase, t: Array, y: Array, ctx: CaseContext,
