@@ -96,7 +96,7 @@ class Phase:
     """Base class of a trajectory phase. Subclasses override the hooks they need."""
 
     name: str = "phase"
-    #: fixed RK4 step [s]
+    #: fixed RK4 step [s]; with a :meth:`step_control`, the first trial step
     dt: float = 0.1
     #: the state blocks the phase reads and integrates (docs/architecture.md#phases). The
     #: executive allocates the state's rows from the blocks of every phase of its chain, in
@@ -134,6 +134,12 @@ class Phase:
         attributes)."""
         return vocab.Declaration(tuple(self.emits_events), tuple(self.emits_outcomes),
                                  tuple(self.emits_metrics))
+
+    def step_control(self) -> integrate.AdaptiveControl | None:
+        """None: fixed-step RK4 at :attr:`dt`; else the error control of the adaptive
+        Dormand–Prince 5(4) stepper (docs/models.md#integration), read when the phase is
+        integrated (after :meth:`bind`, so it may name the layout's rows)."""
+        return None
 
     def rhs(self, t: Array, y: Array, ctx: CaseContext, lanes: Array) -> Array:
         raise NotImplementedError
@@ -461,7 +467,8 @@ class Executive:
         if integrator == "rk4":
             return integrate.rk4_batch(phase.rhs, t0, y0, phase.dt, t_end, evs, ctx, lanes,
                                        record_every=record_every, on_step=on_step,
-                                       step_mask=True, record_lanes=record_mask)
+                                       step_mask=True, record_lanes=record_mask,
+                                       adaptive=phase.step_control())
         if integrator == "reference":
             opts = dict(reference_options or {})
             res = integrate.solve_ivp_reference_batch(phase.rhs, t0, y0, t_end, evs, ctx, lanes,

@@ -37,11 +37,13 @@ from .core import (
     Samples,
     StepCallback,
 )
+from .dopri import AdaptiveControl
 from .events import Event
 from .reference import SolverOptions, solve_ivp_reference, solve_ivp_reference_batch
 
 __all__ = [
-    "RHS", "STATUS_MAX_STEPS", "STATUS_NONFINITE", "STATUS_T_END", "Array", "BatchProblem",
+    "RHS", "STATUS_MAX_STEPS", "STATUS_NONFINITE", "STATUS_T_END", "AdaptiveControl", "Array",
+    "BatchProblem",
     "BatchResult", "Event", "EventFn", "IntArray", "MaskedStepCallback", "Maxima",
     "Samples",
     "SolverOptions", "StepCallback", "StepOptions", "integrate_batch", "rk4_batch",

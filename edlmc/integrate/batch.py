@@ -33,9 +33,11 @@ from .core import (
     lane_vector,
 )
 from .crossings import EventWatch
+from .dopri import AdaptiveControl, AdaptiveLanes, dp5_partial
 from .events import Event, check_events
+from .locator import PartialStep
 from .recorder import Recorder
-from .stepper import ActiveLanes, LaneOutputs, RhsCounter
+from .stepper import ActiveLanes, LaneOutputs, RhsCounter, rk4_step
 
 
 @dataclass(frozen=True)
@@ -81,6 +83,9 @@ class StepOptions:
     record_lanes: BoolArray | None = None
     event_tol: float = 1e-6
     max_event_iter: int = 100
+    #: None: fixed-step RK4 at ``dt``; else Dormand–Prince 5(4) with this error control and
+    #: ``dt`` as each lane's first trial step (:mod:`edlmc.integrate.dopri`)
+    adaptive: AdaptiveControl | None = None
 
     def __post_init__(self) -> None:
         if not self.event_tol > 0.0:
@@ -94,8 +99,10 @@ def rk4_batch(rhs: RHS, t0: ArrayLike, y0: ArrayLike, dt: ArrayLike, t_end: Arra
               max_steps: int = 10**6, record_every: int = 0,
               record_lanes: ArrayLike | None = None,
               on_step: StepCallback | None = None, step_mask: bool = False,
-              event_tol: float = 1e-6, max_event_iter: int = 100) -> BatchResult:
-    """Integrate a batch of lanes with fixed-step classical RK4 and event location.
+              event_tol: float = 1e-6, max_event_iter: int = 100,
+              adaptive: AdaptiveControl | None = None) -> BatchResult:
+    """Integrate a batch of lanes with fixed-step classical RK4 (or, with ``adaptive``,
+    Dormand–Prince 5(4) with per-lane step control) and event location.
 
     Parameters
     ----------
@@ -139,6 +146,10 @@ def rk4_batch(rhs: RHS, t0: ArrayLike, y0: ArrayLike, dt: ArrayLike, t_end: Arra
         only. The lanes stopped by a terminal event are passed their located event state in
         one last call after the step loop. The initial state is not passed. Must not modify
         its arguments.
+    adaptive
+        :class:`~edlmc.integrate.dopri.AdaptiveControl`: step each lane with Dormand–Prince
+        5(4) under this error control instead, ``dt`` being its first trial step; lane times
+        are then each lane's own, and events are located on the Dormand–Prince partial step.
     event_tol
         Event time tolerance [s] (bracket width of the root finder).
     max_event_iter
@@ -153,7 +164,7 @@ def rk4_batch(rhs: RHS, t0: ArrayLike, y0: ArrayLike, dt: ArrayLike, t_end: Arra
     n = problem.y0.shape[1]
     keep = None if record_lanes is None else np.asarray(record_lanes, dtype=bool).reshape(n)
     opts = StepOptions(max_steps=max_steps, record_every=record_every, record_lanes=keep,
-                       event_tol=event_tol, max_event_iter=max_event_iter)
+                       event_tol=event_tol, max_event_iter=max_event_iter, adaptive=adaptive)
     return integrate_batch(problem, opts, as_masked(on_step, step_mask))
 
 
@@ -172,8 +183,8 @@ def integrate_batch(p: BatchProblem, opts: StepOptions = StepOptions(),
         finite0 = np.isfinite(p.y0).all(axis=0) & np.isfinite(p.t0) & ~np.isnan(p.t_end)
         out.status[~finite0] = STATUS_NONFINITE
         act = np.flatnonzero(finite0 & (p.t0 < p.t_end))
-        lanes = ActiveLanes.start(act, p.t0, p.y0, p.dt, p.t_end, p.lanes)
-        watch = EventWatch(p.events, p.ctx, n, lanes)
+        lanes, partial = _start_lanes(p, act, opts.adaptive)
+        watch = EventWatch(p.events, p.ctx, n, lanes, partial)
         it = 0
         lanes.k1 = f(lanes.t, lanes.y, lanes.la) if act.size else None
         while lanes.pos.size and it < opts.max_steps:
@@ -201,6 +212,15 @@ def integrate_batch(p: BatchProblem, opts: StepOptions = StepOptions(),
                        samples=rec.pack() if rec is not None else None, n_steps=it,
                        event_count=out.ev_n, steps=out.steps, lanes=p.lanes,
                        n_rhs_calls=f.calls, n_rhs_lane_evals=f.lane_evals, event_all=event_all)
+
+
+def _start_lanes(p: BatchProblem, act: IntArray, adaptive: AdaptiveControl | None
+                 ) -> tuple[ActiveLanes, PartialStep]:
+    """The active lanes of the chosen method, and the partial step its locator uses."""
+    if adaptive is None:
+        return ActiveLanes.start(act, p.t0, p.y0, p.dt, p.t_end, p.lanes), rk4_step
+    return (AdaptiveLanes.start_adaptive(act, p.t0, p.y0, p.dt, p.t_end, p.lanes, adaptive),
+            dp5_partial)
 
 
 def _stop_running(lanes: ActiveLanes, it: int, out: LaneOutputs, rec: Recorder | None) -> None:

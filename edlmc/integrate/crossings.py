@@ -10,19 +10,20 @@ import numpy as np
 
 from .core import Array, BoolArray, IntArray
 from .events import Event, crossed, eval_event, eval_value
-from .locator import Crossing, Pending
-from .stepper import ActiveLanes, StepEnd
+from .locator import Crossing, PartialStep, Pending
+from .stepper import ActiveLanes, StepEnd, rk4_step
 
 
 class EventWatch:
     """Event values ``g`` (and ``maximum_of`` values ``v``) of the active lanes; detects the
     crossings of each step into :attr:`pending`."""
 
-    def __init__(self, evs: tuple[Event, ...], ctx: Any, n: int, lanes: ActiveLanes) -> None:
+    def __init__(self, evs: tuple[Event, ...], ctx: Any, n: int, lanes: ActiveLanes,
+                 partial: PartialStep = rk4_step) -> None:
         self.evs = evs
         self.ctx = ctx
         self.g = [eval_event(e, lanes.t, lanes.y, ctx, lanes.la) for e in evs]
-        self.pending = Pending(evs, n)
+        self.pending = Pending(evs, n, partial)
         self.v = [eval_value(e, lanes.t, lanes.y, ctx, lanes.la) for e in evs]
         for j, vj in enumerate(self.v):
             if vj is not None:

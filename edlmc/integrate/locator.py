@@ -22,6 +22,7 @@ step on a handful of lanes.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, fields
 from typing import Any
 
@@ -31,6 +32,11 @@ from .core import Array, IntArray, MaskedStepCallback, Maxima
 from .events import Event, eval_event
 from .recorder import Recorder
 from .stepper import LaneOutputs, RhsCounter, rk4_step
+
+#: ``Φ(τ)``: the state one partial step of size τ from the step start (the stepper's own
+#: formula: :func:`~edlmc.integrate.stepper.rk4_step` or
+#: :func:`~edlmc.integrate.dopri.dp5_partial`)
+PartialStep = Callable[[RhsCounter, Array, Array, Array, Array, IntArray], Array]
 
 
 @dataclass(frozen=True)
@@ -76,13 +82,14 @@ class Located:
 
 
 def locate(f: RhsCounter, ev: Event, ctx: Any, c: Crossing, tol: float,
-           max_iter: int) -> tuple[Array, Array]:
+           max_iter: int, partial: PartialStep = rk4_step) -> tuple[Array, Array]:
     """Locate ``g(t + τ, Φ(τ)) = 0`` for ``τ ∈ (0, h]`` on the crossing lanes.
 
-    ``Φ(τ)`` is an RK4 step of size τ from ``(c.t, c.y)`` (``c.k1`` given). Vectorised Illinois
+    ``Φ(τ)`` is a step of the integrator's method (``partial``; RK4 by default) of size τ
+    from ``(c.t, c.y)`` (``c.k1`` given). Vectorised Illinois
     iteration with bisection fallback; each lane iterates until its bracket is shorter than
     ``tol`` (or ``g`` is exactly zero), independently of the others. Returns ``τ`` (far side of
-    the crossing) and the RK4 state ``Φ(τ)``.
+    the crossing) and the state ``Φ(τ)``.
     """
     t, y, h, k1, lanes = c.t, c.y, c.h, c.k1, c.lanes
     a = np.zeros_like(h)
@@ -104,7 +111,7 @@ def locate(f: RhsCounter, ev: Event, ctx: Any, c: Crossing, tol: float,
         x = np.minimum(np.maximum(x, a_ + half), b_ - half)
         tt = t[todo]
         ll = lanes[todo]
-        yc = rk4_step(f, tt, y[:, todo], x, k1[:, todo], ll)
+        yc = partial(f, tt, y[:, todo], x, k1[:, todo], ll)
         gc = eval_event(ev, tt + x, yc, ctx, ll)
         left = gc * sa[todo] <= 0.0  # root in (a, x]; a NaN value counts as "not yet crossed"
         li, ri = todo[left], todo[~left]
@@ -128,8 +135,9 @@ class Pending:
     its stopping event, time, state, its ``on_step`` call and its final recorded row.
     """
 
-    def __init__(self, evs: tuple[Event, ...], n: int) -> None:
+    def __init__(self, evs: tuple[Event, ...], n: int, partial: PartialStep = rk4_step) -> None:
         self.evs = evs
+        self.partial = partial
         self.groups: list[list[Crossing]] = [[] for _ in evs]
         #: lanes whose first crossing of a non-terminal event is pending or recorded
         self.seen = [np.zeros(n, dtype=bool) for _ in evs]
@@ -159,7 +167,7 @@ class Pending:
             if c is None or c.pos.size == 0:
                 out.append(None)
                 continue
-            tau, yev = locate(f, e, ctx, c, tol, max_iter)
+            tau, yev = locate(f, e, ctx, c, tol, max_iter, self.partial)
             t_ev = np.where(tau == c.h, c.t_full, c.t + tau)
             out.append(Located(c.pos, c.step, tau, t_ev, yev, c.lanes))
         return out

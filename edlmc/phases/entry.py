@@ -28,7 +28,7 @@ import numpy as np
 
 from ..constants import G0_EARTH
 from ..executive import Phase, PhaseEvent, RunResult
-from ..integrate import Event
+from ..integrate import AdaptiveControl, Event
 from ..vehicles.aeroshell import reference_area
 from ..vehicles.heating import sutton_graves_heat_rate
 from ..vehicles.spec import DeployTriggerSpec, VehicleSpec
@@ -167,6 +167,18 @@ class EntryPhase(Phase):
         self.dt = vehicle.integration.dt_entry_s
         self._memo = StateMemo()
         self._rate_memo = StateMemo()
+
+    def step_control(self) -> AdaptiveControl | None:
+        """Dormand–Prince 5(4) on the position and velocity rows (atol 1 mm, 1 mm/s; the
+        relative tolerance governs, |r| ~ 3.4e6 m); the heat load is a quadrature
+        (docs/models.md#integration). None: fixed-step RK4 (``entry_method = "rk4"``)."""
+        ig = self.vehicle.integration
+        if ig.entry_method != "dp54":
+            return None
+        rows = np.r_[np.arange(self.layout.size)[self.layout.r],
+                     np.arange(self.layout.size)[self.layout.v]]
+        return AdaptiveControl(rtol=ig.entry_rtol, atol=1e-3, h_max=ig.entry_max_step_s,
+                               error_rows=tuple(int(i) for i in rows))
 
     # -- physics ---------------------------------------------------------------------------
     def _evaluate(self, y: Array, ctx: CaseContext, lanes: Array) -> EntryEval:
