@@ -23,8 +23,8 @@ test: $(STAMP)
 test-fast: $(STAMP)
 	$(PY) -m pytest -q -m "not slow"
 
-# ruff; mypy on the package (pyproject's [tool.mypy]: every module off its not-yet list at
-# zero errors, and no module on it clean); the import layers (docs/architecture.md#layering).
+# ruff; mypy on the whole package at zero errors (pyproject's [tool.mypy]; its not-yet-clean
+# list is empty, docs/architecture.md#layering); the import layers (same section).
 lint: $(STAMP)
 	$(VENV)/bin/ruff check edlmc tests benchmarks tools
 	$(PY) tools/mypy_ratchet.py

@@ -24,13 +24,14 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from enum import IntEnum
 from functools import cached_property
-from typing import Any, Protocol
+from typing import Any, Protocol, TypedDict
 
 import numpy as np
 from numpy.typing import NDArray
 
 from . import integrate
 from . import vocabulary as vocab
+from .integrate import BoolArray, IntArray
 from .state import StateBlock, StateLayout
 
 Array = NDArray[np.float64]
@@ -69,7 +70,7 @@ CaseContext = Any  # the phases' context; the executive only uses the :class:`Co
 
 #: ``recorder(t, y, ctx, lanes)``: the event-record fields (:data:`EVENT_FIELDS`) at states
 #: ``y`` of ``lanes`` (docs/architecture.md#events); injected by the chain builder.
-Recorder = Callable[[Array, Array, Any, Array], dict[str, Array]]
+Recorder = Callable[[Array, Array, Any, IntArray], dict[str, Array]]
 #: ``finaliser(failure_detail, validity_flags, peaks)``: annotates the cases in place from the
 #: running maxima of the observables (e.g. the model-validity guards).
 Finaliser = Callable[[NDArray[np.object_], NDArray[np.object_], dict[str, Array]], None]
@@ -135,24 +136,24 @@ class Phase:
         return vocab.Declaration(tuple(self.emits_events), tuple(self.emits_outcomes),
                                  tuple(self.emits_metrics))
 
-    def rhs(self, t: Array, y: Array, ctx: CaseContext, lanes: Array) -> Array:
+    def rhs(self, t: Array, y: Array, ctx: CaseContext, lanes: IntArray) -> Array:
         raise NotImplementedError
 
     def events(self, ctx: CaseContext) -> Sequence[PhaseEvent]:
         return ()
 
-    def enter(self, t: Array, y: Array, ctx: CaseContext, lanes: Array) -> Array:
+    def enter(self, t: Array, y: Array, ctx: CaseContext, lanes: IntArray) -> Array:
         """Transition applied to the lanes entering the phase; returns the (new) state.
 
         ``y`` holds every row of the executive's state array (not only this phase's prefix)."""
         return y
 
-    def observe(self, t: Array, y: Array, ctx: CaseContext, lanes: Array) -> dict[str, Array]:
+    def observe(self, t: Array, y: Array, ctx: CaseContext, lanes: IntArray) -> dict[str, Array]:
         """Per-step observables whose maxima become metrics (name -> (m,) array)."""
         return {}
 
     def check_on_entry(self, t: Array, y: Array, ctx: CaseContext,
-                       lanes: Array) -> list[tuple[Array, str, str]]:
+                       lanes: IntArray) -> list[tuple[BoolArray, str, str]]:
         """Soft checks on entry: list of (failed mask, outcome, detail). The case keeps flying
         but its outcome becomes the first failure."""
         return []
@@ -163,6 +164,15 @@ class Phase:
         inherited by several phases of a chain (a phase family) runs once, on the first of
         them (:meth:`Executive.finish`)."""
         return {}
+
+
+class TrajectoryPart(TypedDict):
+    """The samples one phase recorded (an entry of :attr:`RunResult.trajectory`)."""
+
+    phase: str
+    #: the case (lane) of each sample column
+    lanes: IntArray
+    samples: integrate.Samples
 
 
 @dataclass
@@ -176,7 +186,7 @@ class RunResult:
     metrics: dict[str, Array]
     final_t: Array
     final_y: Array
-    trajectory: list[dict[str, Array]] = field(default_factory=list)
+    trajectory: list[TrajectoryPart] = field(default_factory=list)
     #: internal (non-vocabulary) events such as the terminal-speed gate, same layout as events
     internal_events: dict[str, dict[str, Array]] = field(default_factory=dict)
     #: rows of ``final_y`` (and of the recorded samples) by block name
@@ -201,7 +211,7 @@ class _PeakTracker:
         self.t: dict[str, Array] = {}
         self.y: dict[str, Array] = {}
 
-    def update(self, obs: dict[str, Array], t: Array, y: Array, lanes: Array,
+    def update(self, obs: dict[str, Array], t: Array, y: Array, lanes: IntArray,
                repeated: bool = False) -> None:
         """Fold samples into the running maxima; ``repeated``: a lane may occur several times
         in ``lanes`` (located maxima), so each lane's largest sample is kept."""
@@ -292,7 +302,7 @@ class Executive:
 
     def run(self, t0: Array, y0: Array, ctx: CaseContext, integrator: IntegratorName = "rk4",
             record_every: int = 0, reference_options: dict[str, Any] | None = None,
-            record_lanes: NDArray[np.bool_] | None = None, finish: bool = True) -> RunResult:
+            record_lanes: BoolArray | None = None, finish: bool = True) -> RunResult:
         """Fly the batch; ``record_every=k`` records every k-th step of the cases in
         ``record_lanes`` (bool over cases; default all) into :attr:`RunResult.trajectory`.
         ``finish=False`` leaves the phases' :meth:`finish` metrics to a later
@@ -302,7 +312,7 @@ class Executive:
         n_rows = max(y0.shape[0], self.layout.size)
         y = np.zeros((n_rows, n))
         y[: y0.shape[0]] = y0
-        lanes_all = np.arange(n)
+        lanes_all = np.arange(n, dtype=np.int64)
         outcome = np.full(n, "success", dtype=object)
         detail = np.full(n, "", dtype=object)
         failure_phase = np.full(n, "", dtype=object)
@@ -310,10 +320,10 @@ class Executive:
         peaks = _PeakTracker(n, self.layout.extent(self.peak_blocks) if self.peak_blocks
                              else n_rows)
         event_record = self.recorder
-        trajectory: list[dict[str, Array]] = []
+        trajectory: list[TrajectoryPart] = []
         phase_stats: list[dict[str, Any]] = []
 
-        def log(name: str, rec: dict[str, Array], idx: Array) -> None:
+        def log(name: str, rec: dict[str, Array], idx: IntArray) -> None:
             if name not in events:
                 events[name] = {f: np.full(n, np.nan) for f in EVENT_FIELDS}
             first = np.isnan(events[name]["t_s"][idx])
@@ -323,7 +333,7 @@ class Executive:
                 ctx.event_t[name] = np.full(n, np.nan)
             ctx.event_t[name][idx[first]] = rec["t_s"][first]
 
-        def fail(idx: Array, out: str, why: str, phase: str) -> None:
+        def fail(idx: IntArray, out: str, why: str, phase: str) -> None:
             fresh = idx[outcome[idx] == "success"]
             outcome[fresh] = out
             detail[fresh] = why
@@ -342,8 +352,8 @@ class Executive:
             specs = self._declared_specs(phase, ctx)
             evs = [s.event for s in specs]
 
-            def on_step(ts: Array, ys: Array, c: CaseContext, ln: Array,
-                        mask: NDArray[np.bool_] | None = None, _p: Phase = phase):
+            def on_step(ts: Array, ys: Array, c: CaseContext, ln: IntArray,
+                        mask: BoolArray | None = None, _p: Phase = phase):
                 # observed on the step-end arrays the events saw (a phase's memoised
                 # evaluation serves them), then restricted to the lanes that go on
                 obs = _p.observe(ts, ys, c, ln)
@@ -376,10 +386,10 @@ class Executive:
                 if name in res.event_all:
                     # located candidate maxima: the peak observables see them all, and a peak
                     # event is logged at the largest one (after the last phase)
-                    pos, et, ey = res.event_all[name]
+                    pos, t_all, y_all = res.event_all[name]
                     if pos.size:
                         idx = active[pos]
-                        peaks.update(phase.observe(et, ey, ctx, idx), et, ey, idx,
+                        peaks.update(phase.observe(t_all, y_all, ctx, idx), t_all, y_all, idx,
                                      repeated=True)
                     if spec.log_as in peak_names:
                         continue
@@ -429,13 +439,13 @@ class Executive:
             self.finaliser(detail, flags, peaks.value)
         self._check_metrics(ctx)
         internal = {k: events.pop(k) for k in list(events) if k.startswith("_")}
-        res = RunResult(outcome=outcome, failure_detail=detail, failure_phase=failure_phase,
+        run = RunResult(outcome=outcome, failure_detail=detail, failure_phase=failure_phase,
                         events=events, metrics=metrics, final_t=t, final_y=y,
                         trajectory=trajectory, internal_events=internal, layout=self.layout,
                         phase_stats=phase_stats, validity_flags=flags)
         if finish:
-            self.finish(res, ctx)
-        return res
+            self.finish(run, ctx)
+        return run
 
     def finish(self, res: RunResult, ctx: CaseContext) -> None:
         """Each phase's :meth:`Phase.finish` into ``res.metrics``, in chain order; a finish
@@ -455,9 +465,9 @@ class Executive:
 
     @staticmethod
     def _integrate(phase: Phase, t0: Array, y0: Array, t_end: Array, evs: list, ctx: CaseContext,
-                   lanes: Array, on_step: Callable, integrator: str, record_every: int,
+                   lanes: IntArray, on_step: Callable, integrator: str, record_every: int,
                    reference_options: dict[str, Any] | None,
-                   record_mask: NDArray[np.bool_] | None = None) -> integrate.BatchResult:
+                   record_mask: BoolArray | None = None) -> integrate.BatchResult:
         if integrator == "rk4":
             return integrate.rk4_batch(phase.rhs, t0, y0, phase.dt, t_end, evs, ctx, lanes,
                                        record_every=record_every, on_step=on_step,

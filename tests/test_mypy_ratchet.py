@@ -41,11 +41,16 @@ def test_a_listed_module_without_errors_is_reported():
     assert mr.now_clean(listed, erroring) == ["edlmc.integrate", "edlmc.reports.*"]
 
 
-def test_the_ratchet_names_real_modules_once():
+def test_an_empty_ratchet_lists_nothing_and_nothing_is_clean():
+    assert mr.ratchet_modules({}) == []
+    only_imports = {"tool": {"mypy": {"overrides": [
+        {"module": ["scipy.*"], "ignore_missing_imports": True}]}}}
+    assert mr.ratchet_modules(only_imports) == []
+    assert mr.now_clean([], mr.modules_with_errors(OUTPUT)) == []
+
+
+def test_the_ratchet_is_empty():
+    # the list only shrinks, and it has reached zero: the whole package, the core included, is
+    # checked; a module with mypy errors is fixed, not put (back) on an ignore_errors list
     config = tomllib.loads((ROOT / "pyproject.toml").read_text(encoding="utf-8"))
-    listed = mr.ratchet_modules(config)
-    assert listed, "the ratchet list is empty: drop the override and this test"
-    assert len(listed) == len(set(listed))
-    for mod in listed:
-        rel = Path(*mod.removesuffix(".*").split("."))
-        assert (ROOT / rel.with_suffix(".py")).is_file() or (ROOT / rel).is_dir(), mod
+    assert mr.ratchet_modules(config) == []

@@ -1,6 +1,7 @@
 """Run mypy as configured in pyproject.toml, then hold the ratchet: fail when a module on the
 not-yet-clean list (the `[[tool.mypy.overrides]]` with `ignore_errors = true`) has become clean,
-so the list can only shrink.
+so the list can only shrink. The list is empty now (the whole package is checked), and then
+only the first pass runs.
 
 The second pass checks the same files with that override switched off (a copy of the config in
 a temporary folder) and counts the errors per module; a listed module with none must come off
@@ -72,6 +73,7 @@ def main() -> int:
     if first.returncode != 0:
         return first.returncode
     if not listed:
+        print("mypy_ratchet: no module on the not-yet-clean list; the whole package is checked")
         return 0
     if text.count(_SWITCH) != 1:
         print(f"mypy_ratchet: expected one '{_SWITCH}' in pyproject.toml (the ratchet)")

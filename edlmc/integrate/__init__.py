@@ -30,6 +30,7 @@ from .core import (
     STATUS_T_END,
     Array,
     BatchResult,
+    BoolArray,
     EventFn,
     IntArray,
     MaskedStepCallback,
@@ -42,7 +43,7 @@ from .reference import SolverOptions, solve_ivp_reference, solve_ivp_reference_b
 
 __all__ = [
     "RHS", "STATUS_MAX_STEPS", "STATUS_NONFINITE", "STATUS_T_END", "Array", "BatchProblem",
-    "BatchResult", "Event", "EventFn", "IntArray", "MaskedStepCallback", "Maxima",
+    "BatchResult", "BoolArray", "Event", "EventFn", "IntArray", "MaskedStepCallback", "Maxima",
     "Samples",
     "SolverOptions", "StepCallback", "StepOptions", "integrate_batch", "rk4_batch",
     "solve_ivp_reference", "solve_ivp_reference_batch",

@@ -38,6 +38,7 @@ from .dynamics import (
     BODY_STATE,
     Array,
     CaseContext,
+    IntArray,
     air_data,
     drag_accel,
     kinematics_rhs,
@@ -122,7 +123,7 @@ class RadBurnPhase(AirbagChutePhase):
         super().__init__(vehicle)
         self.dt = min(vehicle.integration.dt_terminal_s, 0.05)
 
-    def enter(self, t: Array, y: Array, ctx: CaseContext, lanes: Array) -> Array:
+    def enter(self, t: Array, y: Array, ctx: CaseContext, lanes: IntArray) -> Array:
         st = ctx.state_of(RadState)
         st.t_ignition_s[lanes] = t
         st.mass0_kg[lanes] = ctx.mass_kg[lanes]
@@ -133,7 +134,7 @@ class RadBurnPhase(AirbagChutePhase):
     # The phase ends at the burn end at the latest (the bridle cut), so thrust and mass flow
     # are on throughout it: no discontinuity inside an RK4 step (the step that straddles the
     # burn end is cut back to it by the event, from a smooth right-hand side).
-    def mass(self, t: Array, ctx: CaseContext, lanes: Array) -> Array:
+    def mass(self, t: Array, ctx: CaseContext, lanes: IntArray) -> Array:
         """m(t) = m0 − (m_p/t_b)·(t − t0) [kg]."""
         st = ctx.state_of(RadState)
         tau = np.maximum(t - st.t_ignition_s[lanes], 0.0)
@@ -141,11 +142,11 @@ class RadBurnPhase(AirbagChutePhase):
                 - ctx.p("airbag.rad_propellant_kg", lanes) / ctx.p("airbag.rad_burn_s", lanes)
                 * tau)
 
-    def thrust(self, t: Array, ctx: CaseContext, lanes: Array) -> Array:
+    def thrust(self, t: Array, ctx: CaseContext, lanes: IntArray) -> Array:
         """T = I/t_b [N] (the burn lasts the whole phase)."""
         return ctx.p("airbag.rad_total_impulse_ns", lanes) / ctx.p("airbag.rad_burn_s", lanes)
 
-    def rhs(self, t: Array, y: Array, ctx: CaseContext, lanes: Array) -> Array:
+    def rhs(self, t: Array, y: Array, ctx: CaseContext, lanes: IntArray) -> Array:
         ad = air_data(y, ctx, lanes)
         m = self.mass(t, ctx, lanes)
         acc = drag_accel(ad, self.drag_area(ad.mach, ctx, lanes), m)
@@ -176,15 +177,15 @@ class AirbagFallPhase(Phase):
         self.vehicle = vehicle
         self.dt = min(vehicle.integration.dt_terminal_s, 0.05)
 
-    def enter(self, t: Array, y: Array, ctx: CaseContext, lanes: Array) -> Array:
+    def enter(self, t: Array, y: Array, ctx: CaseContext, lanes: IntArray) -> Array:
         """The lander (the budget's payload side) leaves the backshell and the RAD."""
         ctx.mass_kg[lanes] = ctx.budget.payload_side_kg[lanes]
         return y
 
-    def rhs(self, t: Array, y: Array, ctx: CaseContext, lanes: Array) -> Array:
+    def rhs(self, t: Array, y: Array, ctx: CaseContext, lanes: IntArray) -> Array:
         return kinematics_rhs(y, np.zeros((3, lanes.size)))
 
-    def observe(self, t: Array, y: Array, ctx: CaseContext, lanes: Array) -> dict[str, Array]:
+    def observe(self, t: Array, y: Array, ctx: CaseContext, lanes: IntArray) -> dict[str, Array]:
         ad = air_data(y, ctx, lanes)
         return guards.air_guards(ad.alt_m, ad.mach, ctx.atmosphere, {})
 
@@ -207,7 +208,7 @@ class AirbagImpactPhase(RestAfterImpactPhase):
     emits_metrics: tuple[str, ...] = ("airbag_impact_vertical_mps",
                                       "airbag_impact_horizontal_mps")
 
-    def enter(self, t: Array, y: Array, ctx: CaseContext, lanes: Array) -> Array:
+    def enter(self, t: Array, y: Array, ctx: CaseContext, lanes: IntArray) -> Array:
         vz, vh, _ = vertical_horizontal(y)
         for key, val in (("airbag_impact_vertical_mps", -vz),
                          ("airbag_impact_horizontal_mps", vh)):

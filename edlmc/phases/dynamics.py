@@ -26,6 +26,7 @@ from numpy.typing import NDArray
 from .. import planet
 from ..atmospheres.base import ProfileBatch
 from ..constants import OMEGA_MARS, R_AREOID
+from ..integrate import IntArray
 from ..state import StateBlock, StateLayout
 from ..vehicles.derived import MassBudget
 
@@ -65,7 +66,7 @@ class StateMemo:
     def __init__(self) -> None:
         self._entry: tuple | None = None
 
-    def get(self, t: Array | None, y: Array, lanes: Array, compute: Callable[[], Any]) -> Any:
+    def get(self, t: Array | None, y: Array, lanes: IntArray, compute: Callable[[], Any]) -> Any:
         e = self._entry
         if (e is not None and e[0] is y and e[1] is t and e[2] is lanes
                 and np.array_equal(e[3], y) and (t is None or np.array_equal(e[4], t))):
@@ -119,7 +120,7 @@ class CaseContext:
     def n(self) -> int:
         return int(self.mass_kg.shape[0])
 
-    def p(self, name: str, lanes: Array) -> Array:
+    def p(self, name: str, lanes: IntArray) -> Array:
         """Per-case parameter ``name`` (a dotted vehicle key) for the active ``lanes``."""
         return self.params[name][lanes]
 
@@ -181,14 +182,14 @@ def local_up_east_north(r: Array) -> tuple[Array, Array, Array, Array]:
     return up, east, north, rn
 
 
-def air_data(y: Array, ctx: CaseContext, lanes: Array) -> AirData:
+def air_data(y: Array, ctx: CaseContext, lanes: IntArray) -> AirData:
     """Atmosphere and air-relative flow at the states ``y`` of the active lanes (memoised per
     state array in ``ctx.air_memo``; callers must not modify the result in place)."""
     return ctx.air_memo.get(None, y, lanes,
                             lambda: air_data_at(y[BODY.r], y[BODY.v], ctx, lanes))
 
 
-def air_data_at(r: Array, v: Array, ctx: CaseContext, lanes: Array,
+def air_data_at(r: Array, v: Array, ctx: CaseContext, lanes: IntArray,
                 frame: tuple[Array, Array, Array, Array] | None = None) -> AirData:
     """Air data of a body at planet-fixed position ``r`` and velocity ``v`` (3, m), not
     memoised; ``frame``: its :func:`local_up_east_north` when the caller has it already."""
@@ -204,9 +205,9 @@ def air_data_at(r: Array, v: Array, ctx: CaseContext, lanes: Array,
 
 
 def air_data_pair(r_a: Array, v_a: Array, r_b: Array, v_b: Array, ctx: CaseContext,
-                  lanes: Array) -> tuple[tuple[Array, Array, Array, Array],
-                                         tuple[AirData, AirData],
-                                         tuple[Array, Array], tuple[Array, Array]]:
+                  lanes: IntArray) -> tuple[tuple[Array, Array, Array, Array],
+                                            tuple[AirData, AirData],
+                                            tuple[Array, Array], tuple[Array, Array]]:
     """Two bodies flying the same lanes (helicopter and backshell) in one pass over 2m columns:
     body a's local frame, both bodies' air data, gravity and rotating-frame accelerations
     (each pair ``(a, b)``). Every column's arithmetic is its own, so the numbers are those of
@@ -275,7 +276,7 @@ def speed_planet_relative(y: Array) -> Array:
     return np.sqrt(v[0] ** 2 + v[1] ** 2 + v[2] ** 2)
 
 
-def event_record(t: Array, y: Array, ctx: CaseContext, lanes: Array) -> dict[str, Array]:
+def event_record(t: Array, y: Array, ctx: CaseContext, lanes: IntArray) -> dict[str, Array]:
     """Event record fields (docs/architecture.md#events; names and units in
     :data:`edlmc.vocabulary.EVENT_FIELDS`) for states ``y`` of ``lanes`` at times ``t``: the
     recorder :func:`edlmc.simulation.make_executive` injects into the executive."""

@@ -21,14 +21,14 @@ through the entry interface first ends as ``skip_out`` (:meth:`EntryPhase._skip_
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
 from ..constants import G0_EARTH
 from ..executive import Phase, PhaseEvent, RunResult
-from ..integrate import Event
+from ..integrate import Event, EventFn
 from ..vehicles.aeroshell import reference_area
 from ..vehicles.heating import sutton_graves_heat_rate
 from ..vehicles.spec import DeployTriggerSpec, VehicleSpec
@@ -38,6 +38,7 @@ from .dynamics import (
     AirData,
     Array,
     CaseContext,
+    IntArray,
     StateMemo,
     air_data,
     drag_accel,
@@ -62,7 +63,7 @@ class CapsuleAero:
     def __init__(self, vehicle: VehicleSpec):
         self.aero = vehicle.aeroshell_aero()
 
-    def accel(self, ad: AirData, ctx: CaseContext, lanes: Array) -> tuple[Array, Array]:
+    def accel(self, ad: AirData, ctx: CaseContext, lanes: IntArray) -> tuple[Array, Array]:
         """(non-gravitational acceleration (3, m), capsule drag area (m,))."""
         d = ctx.p("aeroshell.diameter_m", lanes)
         cd = self.aero.cd(ad.mach, ad.rho, ctx.p("aeroshell.cd_scale", lanes), diameter_m=d,
@@ -76,7 +77,7 @@ class CapsuleAero:
             acc = acc + lift_accel(ad, cda, ld, bank, m)
         return acc, cda
 
-    def heat_rate(self, ad: AirData, ctx: CaseContext, lanes: Array) -> Array:
+    def heat_rate(self, ad: AirData, ctx: CaseContext, lanes: IntArray) -> Array:
         """Stagnation heat rate [W m^-2]."""
         return sutton_graves_heat_rate(ad.rho, ad.speed_air,
                                        ctx.p("aeroshell.nose_radius_m", lanes))
@@ -169,7 +170,7 @@ class EntryPhase(Phase):
         self._rate_memo = StateMemo()
 
     # -- physics ---------------------------------------------------------------------------
-    def _evaluate(self, y: Array, ctx: CaseContext, lanes: Array) -> EntryEval:
+    def _evaluate(self, y: Array, ctx: CaseContext, lanes: IntArray) -> EntryEval:
         ad = air_data(y, ctx, lanes)
         acc, _ = self.capsule.accel(ad, ctx, lanes)
         dy = kinematics_rhs(y, acc)
@@ -178,19 +179,19 @@ class EntryPhase(Phase):
         return EntryEval(ad=ad, dy=dy, decel_g=np.sqrt(np.sum(acc * acc, axis=0)) / G0_EARTH,
                          heat_w_cm2=heat * 1.0e-4)
 
-    def evaluate(self, t: Array, y: Array, ctx: CaseContext, lanes: Array) -> EntryEval:
+    def evaluate(self, t: Array, y: Array, ctx: CaseContext, lanes: IntArray) -> EntryEval:
         """The entry physics at ``(t, y)``, memoised: the step-end events, observables and the
         next step's first stage share one evaluation (the physics does not depend on t)."""
         return self._memo.get(None, y, lanes, lambda: self._evaluate(y, ctx, lanes))
 
-    def rhs(self, t: Array, y: Array, ctx: CaseContext, lanes: Array) -> Array:
+    def rhs(self, t: Array, y: Array, ctx: CaseContext, lanes: IntArray) -> Array:
         return self.evaluate(t, y, ctx, lanes).dy
 
     def finish(self, res: RunResult, ctx: CaseContext) -> dict[str, Array]:
         """``heat_load_j_cm2``: the final ``heat_load`` (the entry and chute phases heat)."""
         return {"heat_load_j_cm2": res.final_y[self.layout.heat_load] * 1.0e-4}
 
-    def _rates(self, t: Array, y: Array, ctx: CaseContext, lanes: Array) -> dict[str, Array]:
+    def _rates(self, t: Array, y: Array, ctx: CaseContext, lanes: IntArray) -> dict[str, Array]:
         """d/dt of the observables (:data:`_OBSERVABLE` fields) along the trajectory, by a
         central difference of ±ε·(dy/dt); one pair of evaluations serves both peak events."""
         def compute() -> dict[str, Array]:
@@ -202,15 +203,15 @@ class EntryPhase(Phase):
 
         return self._rate_memo.get(None, y, lanes, compute)
 
-    def _observable(self, name: str) -> Callable[[Array, Array, CaseContext, Array], Array]:
+    def _observable(self, name: str) -> EventFn:
         field_name = _OBSERVABLE[name]
         return lambda t, y, ctx, lanes: getattr(self.evaluate(t, y, ctx, lanes), field_name)
 
-    def _rate_of(self, name: str) -> Callable[[Array, Array, CaseContext, Array], Array]:
+    def _rate_of(self, name: str) -> EventFn:
         field_name = _OBSERVABLE[name]
         return lambda t, y, ctx, lanes: self._rates(t, y, ctx, lanes)[field_name]
 
-    def observe(self, t: Array, y: Array, ctx: CaseContext, lanes: Array) -> dict[str, Array]:
+    def observe(self, t: Array, y: Array, ctx: CaseContext, lanes: IntArray) -> dict[str, Array]:
         ev = self.evaluate(t, y, ctx, lanes)
         return {"decel_g": ev.decel_g, "heat_rate_w_cm2": ev.heat_w_cm2,
                 **guards.air_guards(ev.ad.alt_m, ev.ad.mach, ctx.atmosphere,
@@ -236,6 +237,8 @@ class EntryPhase(Phase):
 
                 return PhaseEvent(Event("deploy_arm", g_arm, direction=+1), "exit",
                                   "_deploy_arm")
+            # a delay after a peak (entry_phases): kind time_after_event, which names its event
+            assert tr.event is not None
             return PhaseEvent(Event(tr.event, self._rate_of(tr.event), direction=-1), "exit",
                               tr.event)
         if self.stage == "timer" or kind == "time_after_event":
@@ -270,8 +273,7 @@ class EntryPhase(Phase):
             c, f"{self.exit.key}.conditions.{c}.value"), direction=-1), "exit",
             self.exit.log_as) for c in tr.conditions]
 
-    def _margin(self, kind: str, value_key: str
-                ) -> Callable[[Array, Array, CaseContext, Array], Array]:
+    def _margin(self, kind: str, value_key: str) -> EventFn:
         """Quantity − threshold of a threshold kind (fires where it falls through 0; a q
         condition falls through on the far side of the pulse, after rising past it)."""
         def g_threshold(t, y, ctx, lanes):
@@ -347,10 +349,10 @@ class RestAfterImpactPhase(Phase):
     end_event = "done"
 
     @staticmethod
-    def record_impact(t: Array, ctx: CaseContext, lanes: Array) -> None:
+    def record_impact(t: Array, ctx: CaseContext, lanes: IntArray) -> None:
         ctx.state_of(ImpactState).t_impact_s[lanes] = t
 
-    def rhs(self, t: Array, y: Array, ctx: CaseContext, lanes: Array) -> Array:
+    def rhs(self, t: Array, y: Array, ctx: CaseContext, lanes: IntArray) -> Array:
         return np.zeros_like(y)
 
     def events(self, ctx: CaseContext) -> Sequence[PhaseEvent]:
@@ -369,7 +371,7 @@ class ImpactPhase(RestAfterImpactPhase):
     name = "impact"
     emits_metrics: tuple[str, ...] = ("impact_speed_mps", "impact_path_angle_deg")
 
-    def enter(self, t: Array, y: Array, ctx: CaseContext, lanes: Array) -> Array:
+    def enter(self, t: Array, y: Array, ctx: CaseContext, lanes: IntArray) -> Array:
         r, v = y[self.layout.r], y[self.layout.v]
         speed = np.sqrt(np.sum(v * v, axis=0))
         down = -np.sum(v * r, axis=0) / np.sqrt(np.sum(r * r, axis=0))

@@ -54,7 +54,7 @@ import numpy as np
 from .. import planet
 from ..constants import R_AREOID
 from ..executive import Phase, PhaseEvent, RunResult
-from ..integrate import Event
+from ..integrate import BoolArray, Event
 from ..state import StateBlock
 from ..vehicles.helicopter import (
     HelicopterSpec,
@@ -71,6 +71,7 @@ from .dynamics import (
     BODY_STATE,
     Array,
     CaseContext,
+    IntArray,
     StateMemo,
     air_data,
     air_data_pair,
@@ -186,7 +187,7 @@ class HeliEval:
     vz: Array
     alt_agl: Array
     separation: Array
-    in_vrs: Array
+    in_vrs: BoolArray
     vrs_pen: Array  # signed depth into the N-X band (> 0 inside), see vrs_penetration
     tip_mach: Array
     tau_motor: Array
@@ -221,7 +222,7 @@ class HeliFlightPhase(Phase):
         inflow_table(self.rp.xe_closure, self.rp.attenuation)  # build the table up front
 
     # ---- guidance (override) ---------------------------------------------------------------
-    def command(self, t: Array, y: Array, ctx: CaseContext, lanes: Array, ad, up: Array,
+    def command(self, t: Array, y: Array, ctx: CaseContext, lanes: IntArray, ad, up: Array,
                 east: Array, north: Array, v_h_brake: Array, n_act: Array, g_vec: Array,
                 drag: Array) -> Command:
         """Guidance at the lanes' states; ``n_act`` is the current thrust axis, ``g_vec`` the
@@ -229,12 +230,12 @@ class HeliFlightPhase(Phase):
         raise NotImplementedError
 
     # ---- shared evaluation ---------------------------------------------------------------
-    def evaluate(self, t: Array, y: Array, ctx: CaseContext, lanes: Array) -> HeliEval:
+    def evaluate(self, t: Array, y: Array, ctx: CaseContext, lanes: IntArray) -> HeliEval:
         """The helicopter physics at ``(t, y)``, memoised: the step-end events, observables and
         the next step's first stage share one evaluation."""
         return self._memo.get(t, y, lanes, lambda: self._evaluate(t, y, ctx, lanes))
 
-    def _evaluate(self, t: Array, y: Array, ctx: CaseContext, lanes: Array) -> HeliEval:
+    def _evaluate(self, t: Array, y: Array, ctx: CaseContext, lanes: IntArray) -> HeliEval:
         p = lambda name: ctx.params[name][lanes]  # noqa: E731
         rp = self.rp
         ix = self.layout
@@ -339,17 +340,17 @@ class HeliFlightPhase(Phase):
                         bs_alt_agl=adb.alt_agl_m, range_rate=range_rate)
 
     # ---- Phase hooks -------------------------------------------------------------------
-    def enter(self, t: Array, y: Array, ctx: CaseContext, lanes: Array) -> Array:
+    def enter(self, t: Array, y: Array, ctx: CaseContext, lanes: IntArray) -> Array:
         ctx.state_of(FlightState).t_phase_s[lanes] = t
         return self.on_enter(t, y, ctx, lanes)
 
-    def on_enter(self, t: Array, y: Array, ctx: CaseContext, lanes: Array) -> Array:
+    def on_enter(self, t: Array, y: Array, ctx: CaseContext, lanes: IntArray) -> Array:
         return y
 
-    def rhs(self, t: Array, y: Array, ctx: CaseContext, lanes: Array) -> Array:
+    def rhs(self, t: Array, y: Array, ctx: CaseContext, lanes: IntArray) -> Array:
         return self.evaluate(t, y, ctx, lanes).dy
 
-    def observe(self, t: Array, y: Array, ctx: CaseContext, lanes: Array) -> dict[str, Array]:
+    def observe(self, t: Array, y: Array, ctx: CaseContext, lanes: IntArray) -> dict[str, Array]:
         ev = self.evaluate(t, y, ctx, lanes)
         ix = self.layout
         armed = y[ix.armed_time] > 0.0
@@ -372,7 +373,7 @@ class HeliFlightPhase(Phase):
                 guards.key("atmosphere_grid"): guards.atmosphere_excess(
                     gd.norm(y[ix.r]) - R_AREOID, ctx.atmosphere)}
 
-    def derived(self, t: Array, y: Array, ctx: CaseContext, lanes: Array) -> dict[str, Array]:
+    def derived(self, t: Array, y: Array, ctx: CaseContext, lanes: IntArray) -> dict[str, Array]:
         """Time-history quantities for the trajectory output (VRS plane, rotor, backshell)."""
         ev = self.evaluate(t, y, ctx, lanes)
         rs = ev.rs
@@ -527,7 +528,7 @@ class SeparationCoastPhase(HeliFlightPhase):
     max_duration_s = 60.0
     emits_outcomes = (*HeliFlightPhase.emits_outcomes, "release_out_of_envelope")
 
-    def on_enter(self, t: Array, y: Array, ctx: CaseContext, lanes: Array) -> Array:
+    def on_enter(self, t: Array, y: Array, ctx: CaseContext, lanes: IntArray) -> Array:
         return release_transition(self, t, y, ctx, lanes)
 
     def check_on_entry(self, t, y, ctx, lanes):
@@ -753,7 +754,7 @@ class HoverHoldPhase(HoverCapturePhase):
 
 
 def release_transition(phase: HeliFlightPhase, t: Array, y: Array, ctx: CaseContext,
-                       lanes: Array) -> Array:
+                       lanes: IntArray) -> Array:
     """Split the suspended system into backshell (``backshell_r``, ``backshell_v``) and
     helicopter (the body's ``r``, ``v``)."""
     p = lambda name: ctx.params[name][lanes]  # noqa: E731

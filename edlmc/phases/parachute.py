@@ -28,7 +28,7 @@ from ..vehicles.aeroshell import reference_area
 from ..vehicles.parachute import check_deploy_box, inflation_time, opening_load
 from ..vehicles.spec import VehicleSpec
 from . import guards
-from .dynamics import BODY_STATE, Array, CaseContext, air_data, drag_accel, kinematics_rhs
+from .dynamics import BODY_STATE, Array, CaseContext, IntArray, air_data, drag_accel, kinematics_rhs
 from .entry import CapsuleAero
 
 
@@ -41,7 +41,7 @@ def _ground_failure(phase: str, before: str = "heatshield jettison") -> PhaseEve
                       detail=f"reached the ground during {phase}, before {before}")
 
 
-def chute_s0_m2(ctx: CaseContext, lanes: Array) -> Array:
+def chute_s0_m2(ctx: CaseContext, lanes: IntArray) -> Array:
     """Nominal canopy area S0 = π D0²/4 [m²] of ``parachute.diameter_m`` per case."""
     return reference_area(ctx.p("parachute.diameter_m", lanes))
 
@@ -72,14 +72,14 @@ class _ChuteBase(Phase):
         self.until = ("heatshield jettison" if vehicle.heatshield is not None
                       else "the terminal descent")
 
-    def canopy_fraction(self, t: Array, ctx: CaseContext, lanes: Array) -> Array:
+    def canopy_fraction(self, t: Array, ctx: CaseContext, lanes: IntArray) -> Array:
         raise NotImplementedError
 
-    def canopy_drag_area(self, t: Array, mach: Array, ctx: CaseContext, lanes: Array) -> Array:
+    def canopy_drag_area(self, t: Array, mach: Array, ctx: CaseContext, lanes: IntArray) -> Array:
         cd = self.chute.cd(mach, ctx.p("parachute.cd_scale", lanes))
         return cd * chute_s0_m2(ctx, lanes) * self.canopy_fraction(t, ctx, lanes)
 
-    def rhs(self, t: Array, y: Array, ctx: CaseContext, lanes: Array) -> Array:
+    def rhs(self, t: Array, y: Array, ctx: CaseContext, lanes: IntArray) -> Array:
         ad = air_data(y, ctx, lanes)
         acc, _ = self.capsule.accel(ad, ctx, lanes)
         acc = acc + drag_accel(ad, self.canopy_drag_area(t, ad.mach, ctx, lanes),
@@ -88,7 +88,7 @@ class _ChuteBase(Phase):
         dy[self.layout.heat_load] = self.capsule.heat_rate(ad, ctx, lanes)
         return dy
 
-    def observe(self, t: Array, y: Array, ctx: CaseContext, lanes: Array) -> dict[str, Array]:
+    def observe(self, t: Array, y: Array, ctx: CaseContext, lanes: IntArray) -> dict[str, Array]:
         ad = air_data(y, ctx, lanes)
         return guards.air_guards(ad.alt_m, ad.mach, ctx.atmosphere,
                                  {"aeroshell_mach_table": self.capsule.aero.table_mach,

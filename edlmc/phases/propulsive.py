@@ -48,6 +48,7 @@ from .dynamics import (
     AirData,
     Array,
     CaseContext,
+    IntArray,
     air_data,
     drag_accel,
     kinematics_rhs,
@@ -72,7 +73,7 @@ def _spec(vehicle: VehicleSpec) -> PropulsionSpec:
     return vehicle.propulsion
 
 
-def max_thrust_n(ctx: CaseContext, lanes: Array) -> Array:
+def max_thrust_n(ctx: CaseContext, lanes: IntArray) -> Array:
     """All engines full on [N]: ``propulsion.n_engines`` × ``propulsion.thrust_per_engine_n``."""
     return ctx.p("propulsion.n_engines", lanes) * ctx.p("propulsion.thrust_per_engine_n", lanes)
 
@@ -129,12 +130,12 @@ class _LanderPhase(Phase):
         self.dt = DT_POWERED_S
 
     def thrust(self, t: Array, y: Array, ad: AirData, mass: Array, ctx: CaseContext,
-               lanes: Array) -> Array:
+               lanes: IntArray) -> Array:
         """Commanded thrust vector [N] (3, m), magnitude within [0, T_max]."""
         return np.zeros((3, lanes.size))
 
     def forces(self, t: Array, y: Array, ctx: CaseContext,
-               lanes: Array) -> tuple[AirData, Array, Array, Array]:
+               lanes: IntArray) -> tuple[AirData, Array, Array, Array]:
         """Air data, mass [kg], drag acceleration and thrust [N] at the lanes' states."""
         ad = air_data(y, ctx, lanes)
         mass = ctx.mass_kg[lanes] + np.maximum(y[self.layout.propellant], 0.0)
@@ -142,7 +143,7 @@ class _LanderPhase(Phase):
         thrust = self.thrust(t, y, ad, mass, ctx, lanes) * (y[self.layout.propellant] > 0.0)
         return ad, mass, a_drag, thrust
 
-    def rhs(self, t: Array, y: Array, ctx: CaseContext, lanes: Array) -> Array:
+    def rhs(self, t: Array, y: Array, ctx: CaseContext, lanes: IntArray) -> Array:
         _, mass, a_drag, thrust = self.forces(t, y, ctx, lanes)
         dy = kinematics_rhs(y, a_drag + thrust / mass)
         dy[self.layout.propellant] = -np.sqrt(np.sum(thrust * thrust, axis=0)) / (
@@ -165,7 +166,7 @@ class FreeFallPhase(_LanderPhase):
     emits_events = (*_LanderPhase.emits_events, "powered_descent_start")
     emits_outcomes = ("timeline_short",)
 
-    def enter(self, t: Array, y: Array, ctx: CaseContext, lanes: Array) -> Array:
+    def enter(self, t: Array, y: Array, ctx: CaseContext, lanes: IntArray) -> Array:
         """The backshell and chute (the budget's backshell side) leave; the propellant becomes
         state block ``propellant`` and ``ctx.mass_kg`` the lander's dry mass."""
         prop = ctx.p("propulsion.propellant_mass_kg", lanes)
@@ -220,7 +221,7 @@ class RetroGravityTurnPhase(GravityTurnPhase):
     entry at ``powered_descent_start`` (the ignition trigger). Nothing separates: the whole
     entry vehicle is the lander, ``lander_cda_m2`` its drag area during the burn."""
 
-    def enter(self, t: Array, y: Array, ctx: CaseContext, lanes: Array) -> Array:
+    def enter(self, t: Array, y: Array, ctx: CaseContext, lanes: IntArray) -> Array:
         """The propellant becomes the state block ``propellant`` and ``ctx.mass_kg`` the dry
         mass."""
         prop = ctx.p("propulsion.propellant_mass_kg", lanes)
@@ -269,7 +270,7 @@ class LandedPhase(Phase):
     def __init__(self, vehicle: VehicleSpec):
         self.prop = _spec(vehicle)
 
-    def enter(self, t: Array, y: Array, ctx: CaseContext, lanes: Array) -> Array:
+    def enter(self, t: Array, y: Array, ctx: CaseContext, lanes: IntArray) -> Array:
         vz, vh = vertical_horizontal_speed(y)
         margin = y[self.layout.propellant]
         used = ctx.p("propulsion.propellant_mass_kg", lanes) - margin
@@ -293,7 +294,7 @@ class LandedPhase(Phase):
                             f"touchdown_{what}_max_mps = {float(lim[i]):g} m/s"))
         return out
 
-    def rhs(self, t: Array, y: Array, ctx: CaseContext, lanes: Array) -> Array:
+    def rhs(self, t: Array, y: Array, ctx: CaseContext, lanes: IntArray) -> Array:
         return np.zeros_like(y)
 
     def events(self, ctx: CaseContext) -> Sequence[PhaseEvent]:

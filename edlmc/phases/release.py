@@ -44,6 +44,7 @@ from .dynamics import (
     AirData,
     Array,
     CaseContext,
+    IntArray,
     air_data,
     drag_accel,
     kinematics_rhs,
@@ -64,7 +65,7 @@ class SpinupState:
     t_motor_start_s: Array
 
 
-def altimeter_agl(true_agl: Array, ctx: CaseContext, lanes: Array) -> Array:
+def altimeter_agl(true_agl: Array, ctx: CaseContext, lanes: IntArray) -> Array:
     """Backshell altimeter reading: true AGL (1 + scale error) + bias."""
     return (true_agl * (1.0 + ctx.p("helicopter.release.altimeter_scale_error", lanes))
             + ctx.p("helicopter.release.altimeter_bias_m", lanes))
@@ -125,7 +126,7 @@ class _AttachedPhase(Phase):
         self.terminal = TerminalDescentPhase(vehicle)
         self.dt = self.heli.dt_attached_s
 
-    def omega_ref(self, t: Array, ctx: CaseContext, lanes: Array) -> Array:
+    def omega_ref(self, t: Array, ctx: CaseContext, lanes: IntArray) -> Array:
         t0 = ctx.state_of(SpinupState).t_motor_start_s[lanes]
         frac = np.clip((t - t0) / ctx.p("helicopter.spinup.time_s", lanes), 0.0, 1.0)
         return frac * ctx.p("helicopter.spinup.omega_cmd_rad_s", lanes)
@@ -134,7 +135,7 @@ class _AttachedPhase(Phase):
         """Q/2 at C_T = 0, μ = 0: :func:`edlmc.vehicles.rotor.profile_torque_rotor`."""
         return profile_torque_rotor(self.rp, omega, rho, cd)
 
-    def chute_descent(self, y: Array, ctx: CaseContext, lanes: Array) -> tuple[Array, AirData]:
+    def chute_descent(self, y: Array, ctx: CaseContext, lanes: IntArray) -> tuple[Array, AirData]:
         """Derivative with the suspended system's body blocks on the chute filled in, others 0,
         and the air data at the system."""
         ad = air_data(y, ctx, lanes)
@@ -143,7 +144,7 @@ class _AttachedPhase(Phase):
         dy[: BODY.size] = kinematics_rhs(y[: BODY.size], acc)
         return dy, ad
 
-    def rhs(self, t: Array, y: Array, ctx: CaseContext, lanes: Array) -> Array:
+    def rhs(self, t: Array, y: Array, ctx: CaseContext, lanes: IntArray) -> Array:
         dy, ad = self.chute_descent(y, ctx, lanes)
         ix = self.layout
         omega = y[ix.omega]
@@ -221,7 +222,7 @@ class ArmedPhase(_AttachedPhase):
         super().__init__(vehicle)
         self.dt = vehicle.integration.dt_terminal_s
 
-    def rhs(self, t: Array, y: Array, ctx: CaseContext, lanes: Array) -> Array:
+    def rhs(self, t: Array, y: Array, ctx: CaseContext, lanes: IntArray) -> Array:
         dy, ad = self.chute_descent(y, ctx, lanes)
         omega = y[self.layout.omega]
         q = self.profile_torque_rotor(omega, ad.rho, ctx.p("helicopter.rotor.cd_mean", lanes))

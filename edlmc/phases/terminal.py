@@ -22,7 +22,7 @@ from ..vehicles.aeroshell import reference_area
 from ..vehicles.parachute import DGBParachute
 from ..vehicles.spec import VehicleSpec
 from . import guards
-from .dynamics import BODY_STATE, Array, CaseContext, air_data, drag_accel, kinematics_rhs
+from .dynamics import BODY_STATE, Array, CaseContext, IntArray, air_data, drag_accel, kinematics_rhs
 
 #: Height above ground at which the terminal speed on the chute is reported (the
 #: ``terminal_speed_mps`` metric) [m]: the 1 km gate of the flight references
@@ -31,7 +31,7 @@ TERMINAL_GATE_AGL_M = 1000.0
 
 
 def chute_backshell_drag_area(chute: DGBParachute, mach: Array, ctx: CaseContext,
-                              lanes: Array) -> Array:
+                              lanes: IntArray) -> Array:
     """Drag area [m²] of the open DGB, C_D0(M)·S0, plus the backshell's own C_D·A, per case
     (``parachute.cd_scale``, ``parachute.diameter_m``, ``backshell.cd``, ``backshell.area_m2``)."""
     s0 = reference_area(ctx.p("parachute.diameter_m", lanes))
@@ -55,7 +55,7 @@ class TerminalDescentPhase(Phase):
         self.chute = vehicle.parachute_model()
         self.dt = vehicle.integration.dt_terminal_s
 
-    def enter(self, t: Array, y: Array, ctx: CaseContext, lanes: Array) -> Array:
+    def enter(self, t: Array, y: Array, ctx: CaseContext, lanes: IntArray) -> Array:
         """The heatshield leaves (if there is one): the mass becomes the budget's entry −
         heatshield."""
         if self.vehicle.heatshield is not None:  # none: nothing was jettisoned
@@ -68,16 +68,16 @@ class TerminalDescentPhase(Phase):
         gate = res.internal_events.get("_terminal_gate")
         return {} if gate is None else {"terminal_speed_mps": gate["speed_mps"]}
 
-    def drag_area(self, mach: Array, ctx: CaseContext, lanes: Array) -> Array:
+    def drag_area(self, mach: Array, ctx: CaseContext, lanes: IntArray) -> Array:
         """Total drag area of chute + backshell [m²]."""
         return chute_backshell_drag_area(self.chute, mach, ctx, lanes)
 
-    def rhs(self, t: Array, y: Array, ctx: CaseContext, lanes: Array) -> Array:
+    def rhs(self, t: Array, y: Array, ctx: CaseContext, lanes: IntArray) -> Array:
         ad = air_data(y, ctx, lanes)
         acc = drag_accel(ad, self.drag_area(ad.mach, ctx, lanes), ctx.mass_kg[lanes])
         return kinematics_rhs(y, acc)
 
-    def observe(self, t: Array, y: Array, ctx: CaseContext, lanes: Array) -> dict[str, Array]:
+    def observe(self, t: Array, y: Array, ctx: CaseContext, lanes: IntArray) -> dict[str, Array]:
         ad = air_data(y, ctx, lanes)
         return guards.air_guards(ad.alt_m, ad.mach, ctx.atmosphere,
                                  {"chute_mach_table": self.chute.table_mach})
