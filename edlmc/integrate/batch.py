@@ -132,7 +132,10 @@ def rk4_batch(rhs: RHS, t0: ArrayLike, y0: ArrayLike, dt: ArrayLike, t_end: Arra
         Lanes still running after this many steps stop with status -3.
     record_every
         ``k > 0`` records every ``k``-th step plus the initial and final state of each lane into
-        :attr:`BatchResult.samples` (:class:`Samples`); 0 records nothing.
+        :attr:`BatchResult.samples` (:class:`Samples`); 0 records nothing. With ``adaptive``:
+        every accepted step, and inside longer steps the points ``t0 + j·k·dt`` by cubic
+        Hermite interpolation (samples only), so samples are never further apart than the
+        fixed-step ones would be.
     record_lanes
         Optional ``(n,)`` bool mask: record only these lanes (the samples' columns are the
         recorded lanes in batch order), so a few kept trajectories of a large batch cost memory
@@ -177,7 +180,8 @@ def integrate_batch(p: BatchProblem, opts: StepOptions = StepOptions(),
     out = LaneOutputs.start(p.t0, p.y0, [e.name for e in p.events])
     rec = None
     if opts.record_every > 0:
-        rec = Recorder(n, n_state, opts.record_every, opts.record_lanes)
+        spacing = None if opts.adaptive is None else opts.record_every * p.dt
+        rec = Recorder(n, n_state, opts.record_every, opts.record_lanes, spacing)
         rec.add(np.arange(n), 0, p.t0, p.y0)
     with np.errstate(all="ignore"):
         finite0 = np.isfinite(p.y0).all(axis=0) & np.isfinite(p.t0) & ~np.isnan(p.t_end)

@@ -54,7 +54,7 @@ import numpy as np
 from .. import planet
 from ..constants import R_AREOID
 from ..executive import Phase, PhaseEvent, RunResult
-from ..integrate import BoolArray, Event
+from ..integrate import AdaptiveControl, BoolArray, Event
 from ..state import StateBlock
 from ..vehicles.helicopter import (
     HelicopterSpec,
@@ -222,6 +222,13 @@ class HeliFlightPhase(Phase):
         inflow_table(self.rp.xe_closure, self.rp.attenuation)  # build the table up front
 
     # ---- guidance (override) ---------------------------------------------------------------
+    def flight_control(self) -> AdaptiveControl | None:
+        """The adaptive stepping of braking and hover capture (``flight_rtol`` set):
+        Dormand–Prince 5(4) on every row, timers included (their switching costs a few
+        rejected tries each; docs/models.md#integration); None: fixed-step RK4."""
+        rtol = self.heli.flight_rtol
+        return None if rtol is None else AdaptiveControl(rtol=rtol, atol=1e-4)
+
     def command(self, t: Array, y: Array, ctx: CaseContext, lanes: IntArray, ad, up: Array,
                 east: Array, north: Array, v_h_brake: Array, n_act: Array, g_vec: Array,
                 drag: Array) -> Command:
@@ -575,6 +582,9 @@ class BrakingPhase(HeliFlightPhase):
         if self.heli.dt_brake_s is not None:
             self.dt = self.heli.dt_brake_s
 
+    def step_control(self) -> AdaptiveControl | None:
+        return self.flight_control()
+
     def on_enter(self, t, y, ctx, lanes):
         p = lambda name: ctx.params[name][lanes]  # noqa: E731
         ix = self.layout
@@ -661,6 +671,9 @@ class HoverCapturePhase(HeliFlightPhase):
         super().__init__(vehicle)
         #: continue a :class:`HoverApproachPhase` (keep its hold point and capture start)
         self.after_approach = after_approach
+
+    def step_control(self) -> AdaptiveControl | None:
+        return self.flight_control()
 
     def on_enter(self, t, y, ctx, lanes):
         if self.after_approach:

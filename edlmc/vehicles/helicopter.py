@@ -192,6 +192,10 @@ class HelicopterSpec:
     dt_s: float = num(0.01, 1e-4, 0.05, "s")
     #: RK4 step of the braking phase [s]; unset: ``dt_s``
     dt_brake_s: float | None = num(None, 1e-4, 0.1, "s")
+    #: set: braking and hover capture (approach, capture, hold) by adaptive Dormand–Prince
+    #: 5(4) to this relative tolerance (atol 1e-4 in each state row's SI unit), their fixed
+    #: steps as the first trial step; unset: fixed RK4
+    flight_rtol: float | None = num(None, 1e-12, 1e-3)
     #: RK4 step of the hover approach (capture until the air speed is below twice the hover
     #: speed) [s]; unset: ``dt_s``
     dt_approach_s: float | None = num(None, 1e-4, 0.1, "s")
