@@ -7,16 +7,18 @@ Sections (all by default; ``BENCH_ONLY=chain,e2e,profile,campaign,memory,trade``
   the hand-written one-case-at-a-time ``solve_ivp`` script ``benchmarks/scipy_chain.py``
   (RK45, rtol 1e-6), same process; prints both per-case times and the ratio.
 
-* ``e2e``: entry interface → hover per-case time of the batch RK4 path on ``BENCH_BATCH``
-  (10,000) cases against the scipy ``solve_ivp`` DOP853 reference (rtol 1e-10) on
-  ``BENCH_REF`` (20) cases of the same model, same run; prints the ratio.
+* ``e2e``: entry interface → hover per-case time of the batch path (RK4 and adaptive
+  Dormand–Prince phases) on ``BENCH_BATCH`` (10,000) cases against the scipy ``solve_ivp``
+  DOP853 reference (rtol 1e-10) on ``BENCH_REF`` (20) cases of the same model, same run;
+  prints the ratio.
 * ``profile``: where the time of one ``mad-highlands`` campaign chunk (``BENCH_PROFILE_CASES``,
   1,000 cases, one process) goes, per phase (steps, right-hand-side calls, lane evaluations,
   wall time) and per model (cProfile time grouped by module), written to
   ``BENCH_OUT/profile.txt`` (default ``runs/bench``).
 * ``campaign``: throughput (cases/s) of a ``BENCH_CAMPAIGN_CASES`` (10,000) case
   ``mad-highlands`` campaign with 1 and with 2 dask workers (chunks of
-  ``BENCH_CHUNK`` = 2,500), and the 2-worker scaling efficiency (speed-up / 2); the 2-worker
+  ``BENCH_CHUNK`` = 2,500), the 2-worker run repeated to ``BENCH_REPEAT`` (3) runs for the
+  run-to-run spread, and the 2-worker scaling efficiency (speed-up / 2); the first 2-worker
   run is kept in ``BENCH_OUT/mad-highlands-<cases>`` (``edlmc campaign summary`` reads it).
 * ``memory``: peak resident memory (campaign process + dask workers, sampled every 0.5 s) of a
   ``BENCH_MEMORY_CASES`` (100,000) case campaign with 2 workers, against the 10,000-case run:
@@ -56,6 +58,7 @@ N_PROFILE = int(os.environ.get("BENCH_PROFILE_CASES", "1000"))
 N_CAMPAIGN = int(os.environ.get("BENCH_CAMPAIGN_CASES", "10000"))
 N_MEMORY = int(os.environ.get("BENCH_MEMORY_CASES", "100000"))
 CHUNK = int(os.environ.get("BENCH_CHUNK", "2500"))
+REPEAT = int(os.environ.get("BENCH_REPEAT", "3"))
 OUT = Path(os.environ.get("BENCH_OUT", "runs/bench"))
 SECTIONS = [s.strip() for s in os.environ.get("BENCH_ONLY",
                                               "chain,e2e,profile,campaign,memory,trade"
@@ -84,7 +87,7 @@ def bench_end_to_end() -> None:
     hovered = int(np.isfinite(res.events.get("hover", {}).get("t_s", np.full(1, np.nan))).sum())
     print("end to end (mad over +5 km MOLA, FPA -14.5..-11 deg, entry interface to hover, "
           "one process):")
-    print(f"  batch RK4      {N_BATCH:7d} cases  {t_batch:8.2f} s  {1e3 * per_batch:8.3f} ms/case"
+    print(f"  batch edlmc    {N_BATCH:7d} cases  {t_batch:8.2f} s  {1e3 * per_batch:8.3f} ms/case"
           f"  {N_BATCH / t_batch:8.1f} cases/s  ({hovered} reach hover)")
     print(f"  solve_ivp ref  {N_REF:7d} cases  {t_ref:8.2f} s  {1e3 * per_ref:8.1f} ms/case")
     print(f"  ratio (reference per-case time / batch per-case time): {per_ref / per_batch:.0f}x")
@@ -210,6 +213,8 @@ def _campaign(n_cases: int, workers: int, keep: Path | None = None
 def bench_campaign() -> dict[int, tuple[float, float, _PeakRSS]]:
     keep = OUT / f"{CAMPAIGN}-{N_CAMPAIGN}"  # the 2-worker run is kept (its results)
     runs = {w: _campaign(N_CAMPAIGN, w, keep if w == 2 else None) for w in (1, 2)}
+    # run-to-run spread of the 2-worker figure (same code, same inputs, same machine)
+    again = [runs[2][0]] + [_campaign(N_CAMPAIGN, 2)[0] for _ in range(REPEAT - 1)]
     n = N_CAMPAIGN - N_CAMPAIGN % 11
     print(f"campaign throughput ({CAMPAIGN}, {n} cases, chunks of {CHUNK}, dask local "
           f"cluster):")
@@ -217,6 +222,10 @@ def bench_campaign() -> dict[int, tuple[float, float, _PeakRSS]]:
         print(f"  {w} worker{'s' if w > 1 else ' '}  {wall:8.1f} s  {rate:7.1f} cases/s  "
               f"peak RSS {mem.peak / 2**20:7.0f} MiB (largest worker {mem.peak_worker / 2**20:.0f}"
               f" MiB)")
+    if len(again) > 1:
+        print(f"  2 workers, {len(again)} runs: " + ", ".join(f"{w:.1f}" for w in again)
+              + f" s (min {min(again):.1f}, median {float(np.median(again)):.1f}, "
+              f"max {max(again):.1f})")
     eff = runs[2][1] / runs[1][1] / 2.0
     print(f"  2-worker speed-up {runs[2][1] / runs[1][1]:.2f}x, scaling efficiency "
           f"{100 * eff:.0f} %; the 2-worker run is kept in {keep}")

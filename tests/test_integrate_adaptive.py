@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from edlmc.integrate import STATUS_NONFINITE, STATUS_T_END, AdaptiveControl, Event, rk4_batch
-from edlmc.integrate.dopri import _B, _C, _E, _A
+from edlmc.integrate.dopri import _A, _B, _C, _E
 
 
 def oscillator(t, y, ctx, lanes):

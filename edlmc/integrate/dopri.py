@@ -20,7 +20,9 @@ A lane's ``steps`` count is then its passes (tries), accepted or not.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -55,6 +57,9 @@ class AdaptiveControl:
     fac_min: float = 0.2
     fac_max: float = 5.0
     error_rows: tuple[int, ...] | None = None
+    #: optional ``cap(t, y, ctx, lanes) -> (m,)``: a lane's largest step at its step start
+    #: (element-wise per lane), for what the error estimate cannot see (a phase's physics)
+    h_cap: Callable[[Array, Array, Any, IntArray], Array] | None = None
 
     def __post_init__(self) -> None:
         if not (self.rtol > 0.0 and self.atol > 0.0 and self.h_max > 0.0):
@@ -116,6 +121,8 @@ class AdaptiveLanes(ActiveLanes):
         assert self.k1 is not None and self.h_next is not None and self.capped is not None
         ctl = self.ctl
         h = np.minimum(self.h_next, self.te - self.t)
+        if ctl.h_cap is not None:
+            h = np.minimum(h, ctl.h_cap(self.t, self.y, f.ctx, self.la))
         last = self.t + h >= self.te - self.snap
         h = np.where(last, self.te - self.t, h)
         y5, ks = dp5_stages(f, self.t, self.y, h, self.k1, self.la)

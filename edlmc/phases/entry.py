@@ -171,15 +171,31 @@ class EntryPhase(Phase):
 
     def step_control(self) -> AdaptiveControl | None:
         """Dormand–Prince 5(4) on the position and velocity rows (atol 1 mm, 1 mm/s; the
-        relative tolerance governs, |r| ~ 3.4e6 m); the heat load is a quadrature
-        (docs/models.md#integration). None: fixed-step RK4 (``entry_method = "rk4"``)."""
+        relative tolerance governs, |r| ~ 3.4e6 m); the heat load is a quadrature; at most one
+        atmosphere grid level per step (:meth:`_grid_cap`) (docs/models.md#integration).
+        None: fixed-step RK4 (``entry_method = "rk4"``)."""
         ig = self.vehicle.integration
         if ig.entry_method != "dp54":
             return None
         rows = np.r_[np.arange(self.layout.size)[self.layout.r],
                      np.arange(self.layout.size)[self.layout.v]]
         return AdaptiveControl(rtol=ig.entry_rtol, atol=1e-3, h_max=ig.entry_max_step_s,
-                               error_rows=tuple(int(i) for i in rows))
+                               error_rows=tuple(int(i) for i in rows), h_cap=self._grid_cap)
+
+    def _grid_cap(self, t: Array, y: Array, ctx: CaseContext, lanes: IntArray) -> Array:
+        """Where the sensed deceleration is at least ``entry_resolve_decel_g``, the time to
+        cross one level of the atmosphere table (``dh / |ḣ|``); elsewhere no cap. The
+        dispersed density is piecewise linear in altitude with a kink at every level, so the
+        deceleration and heat rate are bumpy at that scale near their peaks, where their trend
+        is flat: a longer step could hold a bump (its rate changing sign twice inside the
+        step) and miss the maximum. The peaks lie in that region: for a ballistic entry the
+        deceleration at peak heating is ~0.65 of its peak (Allen & Eggers, NACA TR-1381,
+        1958), well above 1 g for Mars entries."""
+        r, v = y[self.layout.r], y[self.layout.v]
+        hdot = np.abs(np.sum(r * v, axis=0)) / np.sqrt(np.sum(r * r, axis=0))
+        decel = self.evaluate(t, y, ctx, lanes).decel_g
+        cap = ctx.atmosphere.dh / np.maximum(hdot, 1e-3)
+        return np.where(decel >= self.vehicle.integration.entry_resolve_decel_g, cap, np.inf)
 
     # -- physics ---------------------------------------------------------------------------
     def _evaluate(self, y: Array, ctx: CaseContext, lanes: IntArray) -> EntryEval:

@@ -50,6 +50,7 @@ Array = NDArray[np.float64]
 BATCH_KEYS: frozenset[str] = frozenset({
     "integration.dt_entry_s", "integration.dt_chute_s", "integration.dt_terminal_s",
     "integration.entry_rtol", "integration.entry_max_step_s",
+    "integration.entry_resolve_decel_g",
     "helicopter.dt_s", "helicopter.dt_brake_s", "helicopter.flight_rtol",
     "helicopter.dt_approach_s",
     "helicopter.dt_attached_s",

@@ -376,11 +376,14 @@ class AirbagSpec:
 class IntegrationSpec:
     """``[integration]``: steps per phase [s]; the entry's method (docs/models.md#integration):
     ``dp54`` (adaptive Dormand–Prince 5(4) to ``entry_rtol``, steps up to
-    ``entry_max_step_s``, first trial step ``dt_entry_s``) or ``rk4`` (fixed ``dt_entry_s``)."""
+    ``entry_max_step_s``, at most one atmosphere level per step where the deceleration is at
+    least ``entry_resolve_decel_g``, first trial step ``dt_entry_s``) or ``rk4`` (fixed
+    ``dt_entry_s``)."""
 
     entry_method: str = choice("dp54", ("dp54", "rk4"))
     entry_rtol: float = num(1.0e-8, 1.0e-13, 1.0e-3, "")
     entry_max_step_s: float = num(2.0, 1.0e-3, 100.0, "s")
+    entry_resolve_decel_g: float = num(1.0, 0.0, 100.0, "g")
     dt_entry_s: float = num(0.25, 1.0e-4, 10.0, "s")
     dt_chute_s: float = num(0.02, 1.0e-4, 10.0, "s")
     dt_terminal_s: float = num(0.25, 1.0e-4, 10.0, "s")
