@@ -221,6 +221,23 @@ def test_determinism_two_local_workers(camp, ref, tmp_path):
     _same(load_cases(out), ref)
 
 
+def test_local_workers_keep_glibc_allocator_defaults():
+    # dask's nanny default MALLOC_TRIM_THRESHOLD_=65536 made every large numpy temporary an
+    # mmap/munmap pair: a chunk flew 1.7x slower in a worker than in-process
+    from edlmc.campaigns.executor import start_local_cluster
+
+    cluster, client = start_local_cluster(1)
+    try:
+        env = client.run(lambda: os.environ.get("MALLOC_TRIM_THRESHOLD_"))
+        assert list(env.values()) == [os.environ.get("MALLOC_TRIM_THRESHOLD_")]
+        # the nanny's other defaults are kept
+        threads = client.run(lambda: os.environ.get("OMP_NUM_THREADS"))
+        assert list(threads.values()) == [os.environ.get("OMP_NUM_THREADS", "1")]
+    finally:
+        client.close()
+        cluster.close()
+
+
 def test_interrupt_then_resume(camp, ref, tmp_path):
     out = tmp_path / "resume"
     with pytest.raises(KeyboardInterrupt):

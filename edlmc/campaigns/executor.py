@@ -190,9 +190,22 @@ def _quiet_distributed() -> Iterator[None]:
 # A local cluster
 # --------------------------------------------------------------------------------------
 
+#: What the worker processes get from the nanny's default environment, changed: dask sets
+#: ``MALLOC_TRIM_THRESHOLD_=65536`` so glibc returns freed memory at once, which also turns off
+#: glibc's adaptive mmap threshold: every numpy temporary above 128 kB (a state array of a
+#: 2,500-lane chunk is ~0.5 MB) is then mmap'd, page-faulted and unmapped again, and a chunk
+#: flew 1.7x slower in a worker than in-process (measured: 24.2 s against 14.1 s for the same
+#: 2,508 cases, MALLOC_TRIM_THRESHOLD_ set or not). Unset (None: the nanny's own way to drop a
+#: default), glibc's defaults apply; the peak memory is measured in ``make bench``.
+WORKER_ENVIRON: dict[str, Any] = {"distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_":
+                                  None}
+
+
 def start_local_cluster(workers: int | None) -> tuple[Any, Any]:
     """``(LocalCluster, Client)`` of ``workers`` single-threaded worker processes (default:
-    one per core) that ignore SIGINT."""
+    one per core) that ignore SIGINT, with glibc's default allocator settings
+    (:data:`WORKER_ENVIRON`)."""
+    import dask
     from distributed import Client, LocalCluster
 
     from .runner import default_workers
@@ -200,7 +213,7 @@ def start_local_cluster(workers: int | None) -> tuple[Any, Any]:
     n = default_workers() if workers is None else int(workers)
     cluster = None
     try:
-        with _sigint_ignored():
+        with _sigint_ignored(), dask.config.set(WORKER_ENVIRON):
             cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
                                    dashboard_address=":0", silence_logs=logging.ERROR,
                                    preload=["edlmc.campaigns._dask_worker"])
