@@ -38,12 +38,14 @@ from .core import (
     Samples,
     StepCallback,
 )
+from .dopri import AdaptiveControl
 from .events import Event
 from .reference import SolverOptions, solve_ivp_reference, solve_ivp_reference_batch
 
 __all__ = [
-    "RHS", "STATUS_MAX_STEPS", "STATUS_NONFINITE", "STATUS_T_END", "Array", "BatchProblem",
-    "BatchResult", "BoolArray", "Event", "EventFn", "IntArray", "MaskedStepCallback", "Maxima",
+    "RHS", "STATUS_MAX_STEPS", "STATUS_NONFINITE", "STATUS_T_END", "AdaptiveControl", "Array",
+    "BatchProblem", "BatchResult", "BoolArray", "Event", "EventFn", "IntArray",
+    "MaskedStepCallback", "Maxima",
     "Samples",
     "SolverOptions", "StepCallback", "StepOptions", "integrate_batch", "rk4_batch",
     "solve_ivp_reference", "solve_ivp_reference_batch",
