@@ -1,4 +1,5 @@
-"""Batch fixed-step RK4 with event location, and a ``solve_ivp`` reference path.
+"""Batch fixed-step RK4 and adaptive Dormand–Prince 5(4) with event location, and a
+``solve_ivp`` reference path.
 
 The physics-independent numerical core (docs/architecture.md#state-and-batches, #seeding;
 docs/models.md#integration). A *batch* is a state array of shape ``(n_state, n)``: one column
@@ -14,6 +15,8 @@ Methods*, §6.2) on the size of a partial RK4 step. Small units, one job each, a
 * :mod:`.events`: :class:`Event` and the crossing test;
 * :mod:`.stepper`: the RK4 step (first stage same as last), the active lanes and their
   retirement;
+* :mod:`.dopri`: the Dormand–Prince 5(4) step, its error estimate and per-lane step control
+  (Dormand & Prince 1980; Hairer, Nørsett & Wanner, §II.4–5);
 * :mod:`.crossings`: crossing detection in the step loop;
 * :mod:`.locator`: the Illinois locator, run on all crossings after the step loop;
 * :mod:`.recorder`: trajectory samples of the kept lanes;
