@@ -57,6 +57,20 @@ def read_manifest(path: Path) -> dict[str, Any]:
     return data
 
 
+def read_run_manifest(root: Path, fmt: str, hint: str = "") -> dict[str, Any]:
+    """The manifest of a finished edlmc directory ``root`` whose ``format`` is ``fmt``; a
+    missing manifest or another format is a ConfigError (``hint``: what to give instead)."""
+    path = root / MANIFEST
+    what = "trade" if fmt == TRADE_FORMAT else "campaign run"
+    if not path.is_file():
+        raise ConfigError(root, None, f"no manifest.json: not an edlmc {what} directory")
+    m = read_manifest(path)
+    if m.get("format") != fmt:
+        raise ConfigError(path, "format", f"{str(m.get('format'))[:40]!r} is not a {what} "
+                          f"(allowed {fmt!r}{hint})")
+    return m
+
+
 def check_not_protected(root: Path) -> None:
     """Refuse ``/``, the home directory and the current directory or any of its parents."""
     real = Path(os.path.realpath(root))

@@ -24,7 +24,7 @@ import numpy as np
 import pandas as pd
 
 from ..config import ConfigError, diff_keys
-from .owned import FORMAT, MANIFEST, read_manifest
+from .owned import FORMAT, MANIFEST, read_run_manifest
 from .runner import ChunkTask, fly_batch, kept_trajectories
 from .spec import (
     CASE_ID_STRIDE,
@@ -77,13 +77,9 @@ def plan_of_run(run: str | Path) -> RunPlan:
     when it cannot be re-resolved as run."""
     root = Path(run)
     mpath = root / MANIFEST
-    if not mpath.is_file():
-        raise ConfigError(root, None, "no manifest.json: not an edlmc campaign directory")
-    m = read_manifest(mpath)
-    if m.get("format") != FORMAT or not isinstance(m.get("as_run"), dict):
-        raise ConfigError(mpath, "format", f"{str(m.get('format'))[:40]!r} is not a campaign "
-                          f"run (allowed {FORMAT!r} with as_run; a comparison: give "
-                          "DIR/<vehicle>)")
+    m = read_run_manifest(root, FORMAT, "; a comparison: give DIR/<vehicle>")
+    if not isinstance(m.get("as_run"), dict):
+        raise ConfigError(mpath, "as_run", "missing: the run predates replay (re-run it)")
     as_run = m["as_run"]
     spec = campaign_from_mapping(as_run.get("campaign", {}), file=f"{mpath} (as_run.campaign)")
     got = m.get("inputs")

@@ -38,7 +38,7 @@ import pandas as pd
 from ..config import ConfigError
 from ..executive import OUTCOMES
 from . import stats
-from .owned import FORMAT, MANIFEST, read_manifest
+from .owned import FORMAT, read_run_manifest
 
 #: The four deploy-box limits, in ``--deploy-box`` order.
 BOX_KEYS = ("mach_min", "mach_max", "q_min_pa", "q_max_pa")
@@ -270,13 +270,7 @@ def rescore(run: str | Path, criteria: Criteria, out: str | Path | None = None,
     from .store import load_cases, write_parquet
 
     root = Path(run)
-    if not (root / MANIFEST).is_file():
-        raise ConfigError(root, None, "no manifest.json: not an edlmc campaign directory")
-    m = read_manifest(root / MANIFEST)
-    if m.get("format") != FORMAT:
-        raise ConfigError(root / MANIFEST, "format", f"{str(m.get('format'))[:40]!r} is not "
-                          f"a campaign run (allowed {FORMAT!r}; a comparison: give "
-                          "DIR/<vehicle>)")
+    m = read_run_manifest(root, FORMAT, "; a comparison: give DIR/<vehicle>")
     limits = run_limits(m)
     if criteria.deploy_box is not None and limits.deploy_box is None:
         raise ConfigError("<options>", "--deploy-box", "the run's vehicle has no parachute "

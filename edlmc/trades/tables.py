@@ -114,16 +114,11 @@ def trade_dataset(cells: pd.DataFrame, designs: pd.DataFrame,
 
 def load_trade_dir(directory: str | Path) -> tuple[dict[str, Any], pd.DataFrame, pd.DataFrame]:
     """(manifest, designs, frontier) of a finished trade directory, or a ConfigError."""
-    from ..campaigns.owned import MANIFEST, TRADE_FORMAT, read_manifest
+    from ..campaigns.owned import TRADE_FORMAT, read_run_manifest
     from ..config import ConfigError
 
     root = Path(directory)
-    if not (root / MANIFEST).is_file():
-        raise ConfigError(root, None, "not a trade directory (no manifest.json)")
-    manifest = read_manifest(root / MANIFEST)
-    if manifest.get("format") != TRADE_FORMAT:
-        raise ConfigError(root / MANIFEST, "format", f"not a trade manifest (allowed "
-                          f"{TRADE_FORMAT!r})")
+    manifest = read_run_manifest(root, TRADE_FORMAT)
     if manifest.get("status") != "complete" or not (root / "frontier.parquet").is_file():
         raise ConfigError(root, None, f"trade not complete (status "
                           f"{str(manifest.get('status'))[:20]}); continue it with "
