@@ -43,6 +43,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from ..config import choice, num, to_mapping
 from ..constants import gamma_co2_mix
+from ..seeding import spawned_generators
 from .base import DEFAULT_GRID_M, Atmosphere, AtmState, ProfileBatch
 from .winds import (
     GustModel,
@@ -123,12 +124,10 @@ def case_generators(root_seed: int, case_ids: ArrayLike,
                     ) -> dict[str, list[np.random.Generator]]:
     """One PCG64 generator per case and stream:
     ``SeedSequence(root_seed, spawn_key=(case_id, index[stream]))``
-    (docs/architecture.md#seeding)."""
+    (docs/architecture.md#seeding), built for the whole batch at once
+    (:func:`edlmc.seeding.spawned_generators`, bitwise numpy's)."""
     idx = STREAM_INDEX if indices is None else indices
-    ids = [int(i) for i in np.atleast_1d(np.asarray(case_ids, dtype=np.int64))]
-    return {s: [np.random.Generator(np.random.PCG64(
-        np.random.SeedSequence(int(root_seed), spawn_key=(i, int(idx[s]))))) for i in ids]
-        for s in streams}
+    return {s: spawned_generators(int(root_seed), case_ids, int(idx[s])) for s in streams}
 
 
 # --------------------------------------------------------------------------------------
