@@ -28,16 +28,6 @@ REPO = Path(__file__).resolve().parents[1]
 UNIT = re.compile(r"\(.+\)\s*$")  # every axis label ends with "(unit)"
 
 
-def fast_mad(tmp: Path) -> Path:
-    """mad.toml with 20 ms helicopter and 50 ms attached steps (tests only; default 10/20 ms)."""
-    src = (REPO / "edlmc" / "vehicles" / "mad.toml").read_text()
-    src = re.sub(r"^dt_s = .*$", "dt_s = 0.02", src, flags=re.M)
-    src = re.sub(r"^dt_attached_s = .*$", "dt_attached_s = 0.05", src, flags=re.M)
-    p = tmp / "mad_fast.toml"
-    p.write_text(src)
-    return p
-
-
 @pytest.fixture(scope="module")
 def workdir(tmp_path_factory) -> Path:
     return tmp_path_factory.mktemp("reports")
@@ -45,7 +35,7 @@ def workdir(tmp_path_factory) -> Path:
 
 @pytest.fixture(scope="module")
 def edl_runs(workdir):
-    return {"MAD": edlmc.simulate(str(fast_mad(workdir)), site_mola_km=5.0, record_every=1),
+    return {"MAD": edlmc.simulate("mad", site_mola_km=5.0, record_every=1),
             "Pathfinder": edlmc.simulate("pathfinder", record_every=1),
             "InSight": edlmc.simulate("insight", record_every=1)}
 
@@ -67,7 +57,6 @@ def campaign_dir(workdir) -> Path:
     from edlmc.campaigns import run_campaign
 
     src = (REPO / "edlmc" / "campaigns" / "mad-highlands.toml").read_text()
-    src = re.sub(r'^vehicle = "mad"', f'vehicle = "{fast_mad(workdir)}"', src, flags=re.M)
     src = re.sub(r'^name = "mad-highlands"', 'name = "report-test"', src, flags=re.M)
     camp = workdir / "camp.toml"
     camp.write_text(src)
