@@ -369,6 +369,10 @@ class Executive:
                 peaks.update(obs, ts, ys, ln)
 
             t_end = t[active] + phase.max_duration_s
+            # the peaks include the phase's first state (with its physics: a command that
+            # steps at the phase start, e.g. the braking thrust); the integrator observes
+            # step ends only
+            on_step(t[active], y[:k, active], ctx, active)
             wall0 = time.perf_counter()
             rec_mask = None if record_lanes is None else np.asarray(record_lanes)[active]
             rec_every = record_every if rec_mask is None or rec_mask.any() else 0

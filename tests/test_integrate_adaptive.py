@@ -142,3 +142,42 @@ def test_nonfinite_lane_is_flagged_and_the_others_unchanged():
 def test_bad_control_is_rejected():
     with pytest.raises(ValueError, match="rtol"):
         AdaptiveControl(rtol=0.0)
+
+
+def test_partly_rejected_steps_serve_events_and_observers_from_the_tried_arrays():
+    # lanes of very different frequencies under a small first step: some lanes reject tries
+    # while others accept. The events and the step observer must see the arrays the step-end
+    # derivative was evaluated on (so a phase's memo of them serves, no re-evaluation), and the
+    # observer only lanes that moved: each lane's observed times strictly increase
+    w = np.array([0.3, 8.0, 25.0, 1.0])
+    rhs_arrays: list[np.ndarray] = []  # the arrays themselves: ids of freed ones are reused
+    event_arrays: list[np.ndarray] = []
+
+    def rhs(t, y, ctx, lanes):
+        rhs_arrays.append(y)
+        return oscillator(t, y, ctx, lanes)
+
+    def g(t, y, ctx, lanes):
+        event_arrays.append(y)
+        return y[0] - 2.0  # never crosses: evaluated every step
+
+    seen: dict[int, list[float]] = {int(k): [] for k in range(w.size)}
+
+    def on_step(t, y, ctx, lanes, mask):
+        keep = np.ones(t.size, dtype=bool) if mask is None else mask
+        for tk, lk in zip(t[keep], lanes[keep], strict=True):
+            seen[int(lk)].append(float(tk))
+
+    r = rk4_batch(rhs, 0.0, osc_y0(w.size), 1.0, 6.0, [Event("never", g, terminal=False)],
+                  ctx=w, on_step=on_step, step_mask=True,
+                  adaptive=AdaptiveControl(rtol=1e-8, atol=1e-8, fac_max=2.0))
+    assert np.all(r.status == STATUS_T_END)
+    assert int(np.max(r.steps)) > int(np.min(r.steps))  # lanes took different tries
+    # every event evaluation after the first is on an array the rhs was just called on
+    assert all(any(e is a for a in rhs_arrays) for e in event_arrays)
+    for k, ts in seen.items():
+        assert np.all(np.diff(ts) > 0.0), k
+        assert ts[-1] == 6.0
+    # the observed states are the accepted ones: the lanes' final states are exact to the
+    # tolerance
+    np.testing.assert_allclose(r.y[0], np.cos(w * 6.0), atol=1e-5)

@@ -190,3 +190,28 @@ def test_campaign_trajectories_hold_every_simulate_variable(mad_campaign):
     assert {"fpa_deg", "heading_deg", "load_factor_g", "heat_rate_w_cm2"} <= have
     heli = ds["omega_rad_s"].values
     assert np.isfinite(heli).any()
+
+
+class _Braking(_Falling):
+    """The toy fall observing a quantity that is largest at the phase's first state."""
+
+    def observe(self, t, y, ctx, lanes):
+        speed = np.linalg.norm(y[3:6], axis=0)
+        return {"decel_g": 1.0 - speed / 100.0}
+
+
+def test_peaks_include_the_first_state_of_a_phase():
+    # the integrator observes step ends only; the executive adds each phase's first state, so
+    # a peak at a phase start (a command that steps there) is not missed. Starting at rest,
+    # the observable's largest value is exactly 1 at t = 0
+    spec = load_vehicle("mad")
+    inputs = nominal_inputs(spec, 1)
+    y0 = np.zeros((7, 1))
+    y0[0:3, 0] = [3.39e6 + 10.0e3, 0.0, 0.0]
+    ctx = CaseContext(atmosphere=resolve_atmosphere("mars-nominal"),
+                      site_elevation_m=inputs.site_mola_km * 1e3, mass_kg=np.ones(1),
+                      params={"_r0": y0[0:3, 0]})
+    res = Executive([_Braking()], metric_from_peaks={"peak_decel_g": ("decel_g", 1.0)},
+                    recorder=event_record).run(np.zeros(1), y0, ctx)
+    assert res.outcome[0] == "ground_impact"  # it flew its steps
+    assert res.metrics["peak_decel_g"][0] == 1.0

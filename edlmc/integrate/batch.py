@@ -199,9 +199,11 @@ def integrate_batch(p: BatchProblem, opts: StepOptions = StepOptions(),
             # located event state) is filled in by Pending.resolve after the loop
             go_on = s.ok & ~stopped
             watch.note_values(lanes.pos, go_on)
-            all_go = bool(go_on.all())
-            if on_step is not None and go_on.any():
-                on_step(s.t, s.y, p.ctx, lanes.la, None if all_go else go_on)
+            if on_step is not None:
+                # observed where the events were (a rejected lane, which did not move, is not)
+                seen = go_on if s.accepted is None else go_on & s.accepted
+                if seen.any():
+                    on_step(*s.evaluated(), p.ctx, lanes.la, None if seen.all() else seen)
             done_ok = go_on & s.last
             if rec is not None:
                 rec.after_step(it, lanes, s, go_on, done_ok)

@@ -39,10 +39,17 @@ class EventWatch:
         :class:`Pending`); returns the lanes that crossed a terminal event and stop."""
         stopped = np.zeros(lanes.pos.size, dtype=bool)
         self.g_new, self.v_new = [], []
+        t_ev, y_ev = s.evaluated()
         for j, e in enumerate(self.evs):
-            gn = eval_event(e, s.t, s.y, self.ctx, lanes.la)
+            gn = eval_event(e, t_ev, y_ev, self.ctx, lanes.la)
+            vn = eval_value(e, t_ev, y_ev, self.ctx, lanes.la)
+            if s.accepted is not None:
+                # a rejected lane did not move: its values are those it had
+                gn = np.where(s.accepted, gn, self.g[j])
+                v_old = self.v[j]
+                if vn is not None and v_old is not None:
+                    vn = np.where(s.accepted, vn, v_old)
             self.g_new.append(gn)
-            vn = eval_value(e, s.t, s.y, self.ctx, lanes.la)
             self.v_new.append(vn)
             idx = np.flatnonzero(crossed(e, self.g[j], gn) & s.ok)
             if idx.size and not e.terminal:

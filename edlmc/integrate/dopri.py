@@ -141,7 +141,8 @@ class AdaptiveLanes(ActiveLanes):
         y_new = np.where(accept, y5, self.y)
         ok = np.asarray(np.isfinite(y_new).all(axis=0))
         return StepEnd(t=np.where(accept, t5, self.t), y=y_new, h=np.where(accept, h, 0.0),
-                       last=last & accept, ok=ok, k_end=np.where(accept, ks[-1], self.k1))
+                       last=last & accept, ok=ok, k_end=np.where(accept, ks[-1], self.k1),
+                       t_tried=t5, y_tried=y5, accepted=accept)
 
     def advance(self, s: StepEnd, keep: BoolArray | None) -> None:
         assert self._after is not None

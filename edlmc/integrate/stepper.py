@@ -64,7 +64,13 @@ def rk4_step(f: RhsCounter, t: Array, y: Array, h: Array, k1: Array, lanes: IntA
 @dataclass(frozen=True)
 class StepEnd:
     """One step of the active lanes: its end time and state, size, whether it is the lane's
-    last (lands on ``t_end``), whether the end state is finite, and ``f`` there."""
+    last (lands on ``t_end``), whether the end state is finite, and ``f`` there.
+
+    A step that some lanes rejected (adaptive stepping) also carries the arrays the step-end
+    derivative was evaluated on (``t_tried``, ``y_tried``: every lane's tried end) and the
+    ``accepted`` mask: the end state of an accepted lane is its tried end, a rejected lane's
+    is where it was. Events and observers read the tried arrays (a phase's memoised
+    evaluation of them serves), the accepted lanes only."""
 
     t: Array        # (m,)
     y: Array        # (n_state, m)
@@ -72,6 +78,15 @@ class StepEnd:
     last: BoolArray
     ok: BoolArray
     k_end: Array    # (n_state, m)
+    t_tried: Array | None = None
+    y_tried: Array | None = None
+    accepted: BoolArray | None = None
+
+    def evaluated(self) -> tuple[Array, Array]:
+        """The arrays the step-end derivative saw: ``(t, y)``, or the tried ends."""
+        if self.t_tried is None or self.y_tried is None:
+            return self.t, self.y
+        return self.t_tried, self.y_tried
 
 
 @dataclass
