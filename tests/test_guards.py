@@ -63,10 +63,11 @@ def test_deploy_beyond_the_parachute_table_is_flagged():
     assert "chute_mach_table" in res.validity_flags[0].split(",")
     assert res.outcome[0] == "chute_deploy_out_of_box"  # the qualified box is a failure
     assert "model validity: Mach outside the parachute C_D table" in res.failure_detail[0]
-    # sampled at the steps: the first 20 ms mortar step is already a little slower
+    # observed from the mortar phase's first state on (the deploy state): the largest excess
+    # is the deploy Mach's, as printed (3 significant digits)
     mach = res.events["chute_deploy"]["mach"][0]
-    assert mach - 2.2 - 0.01 < _excess(res.failure_detail[0], "parachute C_D table, C_D clamped") \
-        <= mach - 2.2
+    assert _excess(res.failure_detail[0], "parachute C_D table, C_D clamped") \
+        == pytest.approx(mach - 2.2, abs=5e-3)
 
 
 def _excess(detail: str, after: str) -> float:
