@@ -63,7 +63,7 @@ class _Falling(Phase):
                            outcome=self.outcome, detail="fell 1 km"),)
 
 
-def _toy_run(phase: Phase):
+def _toy_run(phase: Phase, **executive_options):
     spec = load_vehicle("mad")
     inputs = nominal_inputs(spec, 1)
     y0 = np.zeros((7, 1))
@@ -71,7 +71,8 @@ def _toy_run(phase: Phase):
     ctx = CaseContext(atmosphere=resolve_atmosphere("mars-nominal"),
                       site_elevation_m=inputs.site_mola_km * 1e3, mass_kg=np.ones(1),
                       params={"_r0": y0[0:3, 0]})
-    return Executive([phase], recorder=event_record).run(np.zeros(1), y0, ctx)
+    return Executive([phase], recorder=event_record, **executive_options).run(np.zeros(1), y0,
+                                                                               ctx)
 
 
 def test_undeclared_outcome_is_a_build_time_error():
@@ -204,14 +205,6 @@ def test_peaks_include_the_first_state_of_a_phase():
     # the integrator observes step ends only; the executive adds each phase's first state, so
     # a peak at a phase start (a command that steps there) is not missed. Starting at rest,
     # the observable's largest value is exactly 1 at t = 0
-    spec = load_vehicle("mad")
-    inputs = nominal_inputs(spec, 1)
-    y0 = np.zeros((7, 1))
-    y0[0:3, 0] = [3.39e6 + 10.0e3, 0.0, 0.0]
-    ctx = CaseContext(atmosphere=resolve_atmosphere("mars-nominal"),
-                      site_elevation_m=inputs.site_mola_km * 1e3, mass_kg=np.ones(1),
-                      params={"_r0": y0[0:3, 0]})
-    res = Executive([_Braking()], metric_from_peaks={"peak_decel_g": ("decel_g", 1.0)},
-                    recorder=event_record).run(np.zeros(1), y0, ctx)
+    res = _toy_run(_Braking(), metric_from_peaks={"peak_decel_g": ("decel_g", 1.0)})
     assert res.outcome[0] == "ground_impact"  # it flew its steps
     assert res.metrics["peak_decel_g"][0] == 1.0
