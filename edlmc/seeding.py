@@ -118,11 +118,16 @@ def _seed_words(pool: list[U32]) -> NDArray[np.uint64]:
                     axis=1)
 
 
+def _one_word_ids(ids: NDArray[np.int64]) -> bool:
+    """Whether every case id is one 32-bit spawn-key word (what the batch hash assumes)."""
+    return not ids.size or (int(ids.min()) >= 0 and int(ids.max()) <= _MASK32)
+
+
 def spawned_seed_words(root_seed: int, case_ids: ArrayLike, index: int) -> NDArray[np.uint64]:
     """``SeedSequence(root_seed, spawn_key=(case_id, index)).generate_state(4, np.uint64)``
     for every case (``(n, 4)``); case ids must lie in ``[0, 2**32)``."""
     ids = np.atleast_1d(np.asarray(case_ids, dtype=np.int64))
-    if ids.size and (ids.min() < 0 or ids.max() > _MASK32):
+    if not _one_word_ids(ids):
         raise ValueError("case ids must lie in [0, 2**32) for the batch seeding")
     run = _words_of(int(root_seed))
     run += [0] * max(0, _POOL_SIZE - len(run))  # padded to the pool: a spawn key follows
@@ -138,10 +143,11 @@ def spawned_generators(root_seed: int, case_ids: ArrayLike, index: int
                        ) -> list[np.random.Generator]:
     """One PCG64 generator per case, bitwise that of
     ``Generator(PCG64(SeedSequence(root_seed, spawn_key=(case_id, index))))``."""
-    ids = [int(i) for i in np.atleast_1d(np.asarray(case_ids, dtype=np.int64))]
-    if ids and (min(ids) < 0 or max(ids) > _MASK32):
+    ids = np.atleast_1d(np.asarray(case_ids, dtype=np.int64))
+    if not _one_word_ids(ids):
         return [np.random.Generator(np.random.PCG64(
-            np.random.SeedSequence(int(root_seed), spawn_key=(i, int(index))))) for i in ids]
+            np.random.SeedSequence(int(root_seed), spawn_key=(int(i), int(index)))))
+            for i in ids]
     words = spawned_seed_words(root_seed, ids, index)
     # numpy's bit generators take any ISeedSequence (its documented seeding interface); the
     # type stubs name SeedSequence only
