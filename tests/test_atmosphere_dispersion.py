@@ -9,6 +9,7 @@ the tests are deterministic.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -324,6 +325,36 @@ def test_same_seed_bit_identical():
     assert all(np.array_equal(sa[k], sb[k]) for k in sa)
     c, _ = realize_cases(BASE, 78, ids, site_elevation_m=-2500.0, **_full_options())
     assert not np.array_equal(a.ln_rho, c.ln_rho)
+
+
+def _interp_column(batch: ProfileBatch, name: str, h: np.ndarray, case: int) -> np.ndarray:
+    """One field of one case at heights ``h`` inside the grid, by np.interp on the column."""
+    return np.interp(h, batch.heights, getattr(batch, name)[:, case])
+
+
+@pytest.mark.parametrize("n_cases", [1, 40])
+def test_batch_holds_its_columns_once_and_samples_them(n_cases):
+    ids = np.arange(n_cases)
+    batch, _ = realize_cases(BASE, 31, ids, site_elevation_m=-1500.0, **_full_options())
+    # the six per-case fields are rows of one table: the columns are not held twice
+    table = batch.ln_rho.base
+    assert all(getattr(batch, f).base is table for f in FIELDS)
+    assert table.nbytes == len(FIELDS) * batch.ln_rho.nbytes
+    rng = np.random.default_rng(2)
+    lanes = rng.integers(0, ids.size, 300)
+    h = rng.uniform(H[0], H[-1], lanes.size)
+    got = batch.sample(h, lanes)
+    for f, key in zip(FIELDS, ("rho", "p", "T", "u_east", "v_north", "w_up"), strict=True):
+        want = np.array([_interp_column(batch, f, h[j:j + 1], int(c))[0]
+                         for j, c in enumerate(lanes)])
+        want = np.exp(want) if f.startswith("ln_") else want
+        np.testing.assert_allclose(got[key], want, rtol=1e-12, atol=1e-12, err_msg=f)
+    # a replaced field gives a batch with its own table; the original is unchanged
+    calm = dataclasses.replace(batch, u_east=np.zeros_like(batch.u_east), w_up=None)
+    still = calm.sample(h, lanes)
+    assert not still["u_east"].any() and not still["w_up"].any()
+    np.testing.assert_array_equal(still["rho"], got["rho"])
+    np.testing.assert_array_equal(batch.sample(h, lanes)["u_east"], got["u_east"])
 
 
 def test_case_independent_of_batch_composition():

@@ -256,6 +256,20 @@ class TabulatedAtmosphere(Atmosphere):
 DEFAULT_GRID_M = (-10.0e3, 200.0e3, 250.0)
 
 
+def _rows_of(cols: list[Array], n_grid: int, n_cases: int) -> Array | None:
+    """The (F, n_grid * n_cases) array whose rows ``cols`` are (as (n_grid, n_cases) views, in
+    order), or None: a batch built by :meth:`ProfileBatch.allocate` adopts its table."""
+    base = cols[0].base
+    if not (isinstance(base, np.ndarray) and base.shape == (len(cols), n_grid * n_cases)
+            and base.dtype == np.float64 and base.flags.c_contiguous):
+        return None
+    for row, x in zip(base, cols, strict=True):
+        if not (x.base is base and x.shape == (n_grid, n_cases) and x.flags.c_contiguous
+                and x.__array_interface__["data"][0] == row.__array_interface__["data"][0]):
+            return None
+    return base
+
+
 @dataclass
 class ProfileBatch:
     """Per-case atmosphere columns on a uniform altitude grid (areoid heights).
@@ -294,18 +308,40 @@ class ProfileBatch:
         # One packed, field-major table for :meth:`sample`: a gather per bracket end serves
         # every field and yields contiguous (F, m) rows. Fields that are one column (shape
         # (n_grid, 1) or broadcast with stride 0) pack as a shared (F, n_grid) table; per-case
-        # fields as (F, n_grid * n_cases), column i * n_cases + case.
-        zeros = np.zeros_like(self.ln_rho)
-        cols = [self.ln_rho, self.ln_p, self.T, self.u_east, self.v_north,
-                self.w_up if self.w_up is not None else zeros]
+        # fields as (F, n_grid * n_cases), column i * n_cases + case, and the fields become
+        # views of its rows, so the columns are held once (a chunk's largest array). No
+        # ``w_up``: no row (``sample`` returns zeros).
+        cols = [self.ln_rho, self.ln_p, self.T, self.u_east, self.v_north]
+        if self.w_up is not None:
+            cols.append(self.w_up)
+        ng, nc = self.ln_rho.shape
+        adopted = _rows_of(cols, ng, nc)  # the fields are already the table's rows
+        if adopted is not None:  # (one case: the per-case layout is the shared one)
+            self._packed, self._shared = adopted, nc == 1
+            return
         shared = all(x.shape[1] == 1 or x.strides[1] == 0 for x in cols)
+        self._shared = shared
         if shared:
             self._packed = np.stack([np.asarray(x[:, 0], dtype=float) for x in cols])
-        else:
-            ng, nc = self.ln_rho.shape
-            self._packed = np.stack([np.broadcast_to(x, (ng, nc)) for x in cols]).reshape(
-                len(cols), ng * nc)
-        self._shared = shared
+            return
+        packed = np.empty((len(cols), ng * nc))
+        for row, x in zip(packed, cols, strict=True):
+            row.reshape(ng, nc)[...] = x
+        self._packed = packed
+        views = [row.reshape(ng, nc) for row in packed]
+        self.ln_rho, self.ln_p, self.T, self.u_east, self.v_north = views[:5]
+        if self.w_up is not None:
+            self.w_up = views[5]
+
+    @classmethod
+    def allocate(cls, h0: float, dh: float, n_grid: int, n_cases: int, *, w_up: bool,
+                 **kwargs: Any) -> ProfileBatch:
+        """A per-case batch of zeros whose fields are the packed table's rows, for a builder
+        to fill in place (``np.add(..., out=batch.ln_rho)``): the columns are never held
+        twice. ``kwargs``: ``meta``, ``data_h_min``, ``data_h_max``."""
+        packed = np.zeros((6 if w_up else 5, n_grid * n_cases))
+        views = [row.reshape(n_grid, n_cases) for row in packed]
+        return cls(h0, dh, *views[:5], views[5] if w_up else None, **kwargs)
 
     @property
     def n_grid(self) -> int:
@@ -408,7 +444,8 @@ class ProfileBatch:
         vals[:2] *= w
         vals[2:] *= np.minimum(np.maximum(w, 0.0), 1.0)
         vals += lo
-        ln_rho, ln_p, T, u, v, wz = vals
+        ln_rho, ln_p, T, u, v = vals[:5]
+        wz = vals[5] if vals.shape[0] == 6 else np.zeros_like(T)
         rho = np.exp(ln_rho)
         p = np.exp(ln_p)
         a = np.sqrt(gamma_co2_mix(T) * p / rho)

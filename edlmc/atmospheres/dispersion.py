@@ -227,6 +227,13 @@ def realize_batch(base: Atmosphere | Sequence[Atmosphere],
     s_w = _per_case("s_w", wind.s_w, overrides, n)
     S_w = _per_case("S_w", wind.S_w, overrides, n)
 
+    bases = [base] if isinstance(base, Atmosphere) else list(base)
+    # the columns are written into the batch's packed table as they are made (held once)
+    batch = ProfileBatch.allocate(float(h[0]), float(h[1] - h[0]) if ng > 1 else float(grid[2]),
+                                  ng, n, w_up=gust_on,
+                                  data_h_min=max(b.valid_range_m[0] for b in bases),
+                                  data_h_max=min(b.valid_range_m[1] for b in bases))
+
     # density, temperature, pressure
     zd = _draws(rngs["density"], 2 + ng)
     xi, xi2 = zd[:, 0].copy(), zd[:, 1].copy()
@@ -235,30 +242,36 @@ def realize_batch(base: Atmosphere | Sequence[Atmosphere],
     del zd
     amp = s_rho[None, :] * sigma_rho(h)[:, None]
     delta = amp * eta
+    del eta
     if density.amat_bias:
         delta = delta + amp * xi2[None, :]
+    del amp
     ln_F = np.log(F_anchor) + sigma_F * xi
-    ln_rho = ln_rho_nom + ln_F[None, :] + delta
+    np.add(ln_rho_nom + ln_F[None, :], delta, out=batch.ln_rho)
     if density.mode == "isobaric":
-        ln_p = ln_p_nom + ln_F[None, :]
-        T = T_nom * np.exp(-delta)
+        np.add(ln_p_nom, ln_F[None, :], out=batch.ln_p)
+        np.multiply(T_nom, np.exp(-delta), out=batch.T)
     else:
-        ln_p = ln_p_nom + ln_F[None, :] + delta
-        T = np.broadcast_to(T_nom, (ng, n)).copy()
-    del eta, delta, amp
+        np.add(ln_p_nom + ln_F[None, :], delta, out=batch.ln_p)
+        batch.T[...] = T_nom
+    del delta
 
     # winds
     zw = _draws(rngs["wind"], 1 + 2 * ng)
     u, v, psi = realize_winds(h, u_nom, v_nom, h_site, wind, zw, s_w, S_w)
     del zw
-    w_up = None
+    batch.u_east[...] = u
+    batch.v_north[...] = v
+    del u, v
     if gust_on:
-        assert gusts is not None
+        assert gusts is not None and batch.w_up is not None
         zg = _draws(rngs["gust"], 3 * ng)
         gu, gv, w_up = realize_gusts(h, h_site, gusts.resolved(), zg)
-        u = u + gu
-        v = v + gv
-        del zg, gu, gv
+        del zg
+        batch.u_east += gu
+        batch.v_north += gv
+        batch.w_up[...] = w_up
+        del gu, gv, w_up
 
     scalars: dict[str, Array] = {
         "atm_F": np.exp(ln_F), "atm_xi_F": xi, "atm_F_anchor": F_anchor, "atm_s_rho": s_rho,
@@ -273,12 +286,7 @@ def realize_batch(base: Atmosphere | Sequence[Atmosphere],
         "gusts": to_mapping(gusts) if gust_on else None,
         "site_elevation_m": h_site.copy(),
     }
-    bases = [base] if isinstance(base, Atmosphere) else list(base)
-    batch = ProfileBatch(h0=float(h[0]), dh=float(h[1] - h[0]) if ng > 1 else float(grid[2]),
-                         ln_rho=ln_rho, ln_p=ln_p, T=T, u_east=u, v_north=v, w_up=w_up,
-                         meta=meta,
-                         data_h_min=max(b.valid_range_m[0] for b in bases),
-                         data_h_max=min(b.valid_range_m[1] for b in bases))
+    batch.meta.update(meta)
     return batch, scalars
 
 
