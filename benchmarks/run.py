@@ -16,8 +16,9 @@ Sections (all by default; ``BENCH_ONLY=chain,e2e,profile,campaign,memory,trade``
   wall time) and per model (cProfile time grouped by module), written to
   ``BENCH_OUT/profile.txt`` (default ``runs/bench``).
 * ``campaign``: throughput (cases/s) of a ``BENCH_CAMPAIGN_CASES`` (10,000) case
-  ``mad-highlands`` campaign with 1 and with 2 dask workers (chunks of
-  ``BENCH_CHUNK`` = 2,500), the 2-worker run repeated to ``BENCH_REPEAT`` (3) runs for the
+  ``mad-highlands`` campaign with 1 and with 2 dask workers (the campaign's own chunking:
+  at most ``chunk_size`` = 5,000 cases, split evenly over the workers; ``BENCH_CHUNK`` sets
+  another ``chunk_size``), the 2-worker run repeated to ``BENCH_REPEAT`` (3) runs for the
   run-to-run spread, and the 2-worker scaling efficiency (speed-up / 2); the first 2-worker
   run is kept in ``BENCH_OUT/mad-highlands-<cases>`` (``edlmc campaign summary`` reads it).
 * ``memory``: peak resident memory (campaign process + dask workers, sampled every 0.5 s) of a
@@ -57,13 +58,13 @@ N_REF = int(os.environ.get("BENCH_REF", "20"))
 N_PROFILE = int(os.environ.get("BENCH_PROFILE_CASES", "1000"))
 N_CAMPAIGN = int(os.environ.get("BENCH_CAMPAIGN_CASES", "10000"))
 N_MEMORY = int(os.environ.get("BENCH_MEMORY_CASES", "100000"))
-CHUNK = int(os.environ.get("BENCH_CHUNK", "2500"))
 REPEAT = int(os.environ.get("BENCH_REPEAT", "3"))
 OUT = Path(os.environ.get("BENCH_OUT", "runs/bench"))
 SECTIONS = [s.strip() for s in os.environ.get("BENCH_ONLY",
                                               "chain,e2e,profile,campaign,memory,trade"
                                               ).split(",")]
 CAMPAIGN = "mad-highlands"
+CHUNK = int(os.environ.get("BENCH_CHUNK", str(load_campaign(CAMPAIGN)[0].campaign.chunk_size)))
 
 
 def _inputs(vehicle, n: int):
@@ -216,7 +217,7 @@ def bench_campaign() -> dict[int, tuple[float, float, _PeakRSS]]:
     # run-to-run spread of the 2-worker figure (same code, same inputs, same machine)
     again = [runs[2][0]] + [_campaign(N_CAMPAIGN, 2)[0] for _ in range(REPEAT - 1)]
     n = N_CAMPAIGN - N_CAMPAIGN % 11
-    print(f"campaign throughput ({CAMPAIGN}, {n} cases, chunks of {CHUNK}, dask local "
+    print(f"campaign throughput ({CAMPAIGN}, {n} cases, chunk_size {CHUNK}, dask local "
           f"cluster):")
     for w, (wall, rate, mem) in runs.items():
         print(f"  {w} worker{'s' if w > 1 else ' '}  {wall:8.1f} s  {rate:7.1f} cases/s  "
@@ -234,7 +235,7 @@ def bench_campaign() -> dict[int, tuple[float, float, _PeakRSS]]:
 
 def bench_memory(ref: dict[int, tuple[float, float, _PeakRSS]] | None) -> None:
     wall, rate, mem = _campaign(N_MEMORY, 2)
-    print(f"peak memory ({CAMPAIGN}, {N_MEMORY - N_MEMORY % 11} cases, chunks of {CHUNK}, "
+    print(f"peak memory ({CAMPAIGN}, {N_MEMORY - N_MEMORY % 11} cases, chunk_size {CHUNK}, "
           f"2 workers): {mem.peak / 2**20:.0f} MiB total, largest worker "
           f"{mem.peak_worker / 2**20:.0f} MiB ({wall:.0f} s, {rate:.1f} cases/s)")
     if ref is not None:

@@ -409,3 +409,21 @@ def test_cli_errors_are_one_line_exit_2(tmp_path):
     assert r.exit_code == 2 and "--site-mola-km" in r.output
     r = CliRunner().invoke(app, ["campaign", "summary", str(tmp_path / "nothing")])
     assert r.exit_code == 2 and "no case results" in r.output
+
+
+def test_chunks_are_as_large_as_chunk_size_and_as_many_as_the_workers(camp):
+    """A chunk holds ``chunk_size`` cases unless that would leave a worker idle: then the
+    cases split evenly over the workers (every case still in exactly one chunk)."""
+    assert runner_mod.chunk_cases(5000, 9999, 2) == 5000
+    assert runner_mod.chunk_cases(5000, 2200, 2) == 1100
+    assert runner_mod.chunk_cases(1000, 2200, 2) == 1000
+    assert runner_mod.chunk_cases(50, 3, 8) == 1
+    assert runner_mod.chunk_cases(50, 120, 1) == 50
+    spec, base_dir = load_campaign(camp)
+    plan = resolve(spec.with_overrides(cases=9, site_mola_km=(0.0, 4.0), chunk_size=50),
+                   base_dir)
+    one = make_chunks(plan)
+    two = make_chunks(plan, workers=2)
+    assert [t.n for t in one] == [18] and [t.n for t in two] == [9, 9]
+    ids = np.sort(np.concatenate([t.case_ids for t in two]))
+    np.testing.assert_array_equal(ids, np.sort(one[0].case_ids))

@@ -194,7 +194,7 @@ def _chunk_entry(t: ChunkTask, done: set[int], existing: dict[str, Any] | None
 
 def _prepare(store: CampaignStore, spec: CampaignSpec, base_dir: Path | None, label: str,
              existing: dict[str, Any] | None, explicit: dict[str, Any], fails: set[int],
-             note: Progress) -> _Prepared:
+             note: Progress, workers: int) -> _Prepared:
     """Resolve the campaign with its overrides, check it against the run being resumed,
     plan the chunks, then create DIR (a fresh run) and write the manifest at once."""
     eff = dict(existing.get("overrides", {})) if existing else {}
@@ -213,8 +213,8 @@ def _prepare(store: CampaignStore, spec: CampaignSpec, base_dir: Path | None, la
         if existing.get("edlmc_version") != static["edlmc_version"]:
             note.message(f"[edlmc] note: resuming a run made with edlmc "
                          f"{existing.get('edlmc_version')} with edlmc {static['edlmc_version']}")
-    check_chunk_count(plan, len(old), sum(a.size for a in old))
-    tasks = make_chunks(plan, fails, old)
+    check_chunk_count(plan, len(old), sum(a.size for a in old), workers)
+    tasks = make_chunks(plan, fails, old, workers)
     done = store.done_chunks(existing) if existing is not None else set()
     if existing is None:
         store.create()
@@ -277,7 +277,7 @@ def run_campaign(campaign: str | Path | CampaignSpec, out: str | Path | None = N
     with executor, store.lock():
         existing = store.check(resume=resume, force=force)
         prep = _prepare(store, spec, base_dir, label, existing, explicit, fails,
-                        Progress(0, stream=stream, enabled=progress))
+                        Progress(0, stream=stream, enabled=progress), executor.n_workers)
         return _execute_run(store, prep, executor, interrupt_after, stream, progress)
 
 

@@ -58,6 +58,21 @@ class Executor:
     def in_process(self) -> bool:
         return self.scheduler is None and self.workers == 0
 
+    @property
+    def n_workers(self) -> int:
+        """Chunks that run at once: 1 in-process, the local cluster's worker processes, or
+        the threads an existing scheduler's workers have now (at least 1)."""
+        if self.in_process:
+            return 1
+        if self.scheduler is None:
+            from .runner import default_workers
+
+            return default_workers() if self.workers is None else max(1, int(self.workers))
+        with contextlib.suppress(Exception):
+            info = self.client.scheduler_info().get("workers", {})
+            return max(1, sum(int(w.get("nthreads", 1)) for w in info.values()))
+        return 1
+
     def open(self) -> Executor:
         if self.in_process or self.client is not None:
             return self

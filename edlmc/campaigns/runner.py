@@ -85,9 +85,18 @@ def _interleaved(ids: np.ndarray) -> np.ndarray:
     return ids[np.lexsort((ids // CASE_ID_STRIDE, ids % CASE_ID_STRIDE))]
 
 
+def chunk_cases(chunk_size: int, n_cases: int, workers: int) -> int:
+    """Cases per chunk: ``chunk_size``, or fewer where that leaves a worker idle (the
+    ``n_cases`` split evenly over ``workers``). The per-step numpy cost is shared by the lanes
+    of a chunk, so a chunk is as large as memory allows (``chunk_size``) and as many as the
+    workers (a 10,000-case campaign on 2 workers: two chunks of 5,000)."""
+    return max(1, min(int(chunk_size), -(-int(n_cases) // max(1, int(workers)))))
+
+
 def make_chunks(plan: ResolvedCampaign, fail_chunks: Collection[int] = (),
-                existing: Sequence[np.ndarray] = ()) -> list[ChunkTask]:
-    """Split the campaign's cases into chunks of ``chunk_size``, elevations interleaved.
+                existing: Sequence[np.ndarray] = (), workers: int = 1) -> list[ChunkTask]:
+    """Split the campaign's cases into chunks of :func:`chunk_cases` (``chunk_size``, split
+    evenly over ``workers`` where it would leave one idle), elevations interleaved.
 
     Cases are ordered by their index within the site, then by site (case 0 of every site,
     then case 1 of every site, ...) and cut into consecutive chunks, so every chunk holds the
@@ -111,7 +120,7 @@ def make_chunks(plan: ResolvedCampaign, fail_chunks: Collection[int] = (),
     ids = _interleaved(ids)
     sites = site_of[ids // CASE_ID_STRIDE]
     keep = np.isin(ids, kept)
-    size = plan.spec.campaign.chunk_size
+    size = chunk_cases(plan.spec.campaign.chunk_size, ids.size, workers)
     k0 = len(tasks)
     tasks += [ChunkTask(k0 + k, ids[s:s + size], sites[s:s + size], keep[s:s + size],
                         fail=k0 + k in fails)
@@ -120,14 +129,15 @@ def make_chunks(plan: ResolvedCampaign, fail_chunks: Collection[int] = (),
 
 
 def check_chunk_count(plan: ResolvedCampaign, n_existing_chunks: int = 0,
-                      n_existing_cases: int = 0) -> None:
+                      n_existing_cases: int = 0, workers: int = 1) -> None:
     """Refuse (ConfigError) a campaign of more than :data:`MAX_CHUNKS` chunks, before any
     chunk is built: each is a task held in memory."""
     from ..config import ConfigError
 
     c = plan.spec.campaign
     n_cases = c.cases_per_site * len(c.site_mola_km)
-    n = n_existing_chunks + -(-(n_cases - n_existing_cases) // c.chunk_size)
+    n_new = n_cases - n_existing_cases
+    n = n_existing_chunks + -(-n_new // chunk_cases(c.chunk_size, n_new, workers))
     if n > MAX_CHUNKS:
         need = -(-(n_cases - n_existing_cases) // max(1, MAX_CHUNKS - n_existing_chunks))
         raise ConfigError("<options>", "--chunk-size", f"{n_cases} cases in chunks of "

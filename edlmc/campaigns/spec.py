@@ -9,7 +9,7 @@ A campaign TOML (built-in ``mad-highlands`` or a file)::
     site_mola_km = [-2.0, 0.0, 5.0]
     cases_per_site = 200
     root_seed = 20201013
-    chunk_size = 50               # cases per dask task
+    chunk_size = 50               # most cases per dask task
 
     [atmosphere.density]          # edlmc.atmospheres.DensityDispersion fields
     sigma_F = 0.10
@@ -96,7 +96,8 @@ class CampaignInfo:
                                   "doc": "site elevations above the MOLA areoid"})
     cases_per_site: int = num(100, 1, CASE_ID_STRIDE, doc="cases per site elevation")
     root_seed: int = num(0, 0, 2**63 - 1, doc="root of every SeedSequence")
-    chunk_size: int = num(50, 1, 100_000, doc="cases per dask task")
+    chunk_size: int = num(50, 1, 100_000, doc="most cases per dask task (fewer where that "
+                          "would leave a worker idle: the cases split evenly over the workers)")
 
     def __post_init__(self) -> None:
         if not re.fullmatch(NAME_PATTERN, self.name):
