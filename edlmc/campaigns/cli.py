@@ -66,7 +66,9 @@ def run_cmd(
                                               "tcp://HOST:PORT."),
     connect_timeout: float = typer.Option(10.0, "--connect-timeout", min=0.001,
                                           help="Seconds the --scheduler has to answer."),
-    chunk_size: int | None = typer.Option(None, "--chunk-size", min=1, help="Cases per task."),
+    chunk_size: int | None = typer.Option(None, "--chunk-size", min=1,
+                                          help="Most cases per task (fewer cases are split "
+                                               "evenly over the workers)."),
     resume: bool = typer.Option(False, "--resume", help="Continue DIR: compute only the "
                                                         "missing chunks."),
     force: bool = typer.Option(False, "--force", help="Start an existing edlmc campaign DIR "
