@@ -341,7 +341,9 @@ class ProfileBatch:
         twice. ``kwargs``: ``meta``, ``data_h_min``, ``data_h_max``."""
         packed = np.zeros((6 if w_up else 5, n_grid * n_cases))
         views = [row.reshape(n_grid, n_cases) for row in packed]
-        return cls(h0, dh, *views[:5], views[5] if w_up else None, **kwargs)
+        ln_rho, ln_p, T, u_east, v_north = views[:5]
+        return cls(h0, dh, ln_rho, ln_p, T, u_east, v_north, views[5] if w_up else None,
+                   **kwargs)
 
     @property
     def n_grid(self) -> int:
