@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
-from dataclasses import dataclass, field
+from dataclasses import InitVar, dataclass, field
 from types import MappingProxyType
 from typing import Any
 
@@ -256,20 +256,6 @@ class TabulatedAtmosphere(Atmosphere):
 DEFAULT_GRID_M = (-10.0e3, 200.0e3, 250.0)
 
 
-def _rows_of(cols: list[Array], n_grid: int, n_cases: int) -> Array | None:
-    """The (F, n_grid * n_cases) array whose rows ``cols`` are (as (n_grid, n_cases) views, in
-    order), or None: a batch built by :meth:`ProfileBatch.allocate` adopts its table."""
-    base = cols[0].base
-    if not (isinstance(base, np.ndarray) and base.shape == (len(cols), n_grid * n_cases)
-            and base.dtype == np.float64 and base.flags.c_contiguous):
-        return None
-    for row, x in zip(base, cols, strict=True):
-        if not (x.base is base and x.shape == (n_grid, n_cases) and x.flags.c_contiguous
-                and x.__array_interface__["data"][0] == row.__array_interface__["data"][0]):
-            return None
-    return base
-
-
 @dataclass
 class ProfileBatch:
     """Per-case atmosphere columns on a uniform altitude grid (areoid heights).
@@ -303,8 +289,11 @@ class ProfileBatch:
     meta: dict = field(default_factory=dict)
     data_h_min: float = -math.inf
     data_h_max: float = math.inf
+    #: the packed (F, n_grid * n_cases) table whose rows the fields already are (only
+    #: :meth:`allocate` passes it; :func:`dataclasses.replace` builds a new table)
+    table: InitVar[Array | None] = None
 
-    def __post_init__(self) -> None:
+    def __post_init__(self, table: Array | None) -> None:
         # One packed, field-major table for :meth:`sample`: a gather per bracket end serves
         # every field and yields contiguous (F, m) rows. Fields that are one column (shape
         # (n_grid, 1) or broadcast with stride 0) pack as a shared (F, n_grid) table; per-case
@@ -315,20 +304,17 @@ class ProfileBatch:
         if self.w_up is not None:
             cols.append(self.w_up)
         ng, nc = self.ln_rho.shape
-        adopted = _rows_of(cols, ng, nc)  # the fields are already the table's rows
-        if adopted is not None:  # (one case: the per-case layout is the shared one)
-            self._packed, self._shared = adopted, nc == 1
-            return
-        shared = all(x.shape[1] == 1 or x.strides[1] == 0 for x in cols)
-        self._shared = shared
-        if shared:
-            self._packed = np.stack([np.asarray(x[:, 0], dtype=float) for x in cols])
-            return
-        packed = np.empty((len(cols), ng * nc))
-        for row, x in zip(packed, cols, strict=True):
-            row.reshape(ng, nc)[...] = x
-        self._packed = packed
-        views = [row.reshape(ng, nc) for row in packed]
+        if table is None:
+            if all(x.shape[1] == 1 or x.strides[1] == 0 for x in cols):
+                self._packed = np.stack([np.asarray(x[:, 0], dtype=float) for x in cols])
+                self._shared = True
+                return
+            table = np.empty((len(cols), ng * nc))
+            for row, x in zip(table, cols, strict=True):
+                row.reshape(ng, nc)[...] = x
+        # one case: the per-case layout (F, n_grid) is the shared one
+        self._packed, self._shared = table, nc == 1
+        views = [row.reshape(ng, nc) for row in table]
         self.ln_rho, self.ln_p, self.T, self.u_east, self.v_north = views[:5]
         if self.w_up is not None:
             self.w_up = views[5]
@@ -339,11 +325,10 @@ class ProfileBatch:
         """A per-case batch of zeros whose fields are the packed table's rows, for a builder
         to fill in place (``np.add(..., out=batch.ln_rho)``): the columns are never held
         twice. ``kwargs``: ``meta``, ``data_h_min``, ``data_h_max``."""
-        packed = np.zeros((6 if w_up else 5, n_grid * n_cases))
-        views = [row.reshape(n_grid, n_cases) for row in packed]
-        ln_rho, ln_p, T, u_east, v_north = views[:5]
-        return cls(h0, dh, ln_rho, ln_p, T, u_east, v_north, views[5] if w_up else None,
-                   **kwargs)
+        table = np.zeros((6 if w_up else 5, n_grid * n_cases))
+        ln_rho, ln_p, T, u_east, v_north, *gust = (row.reshape(n_grid, n_cases) for row in table)
+        return cls(h0, dh, ln_rho, ln_p, T, u_east, v_north, gust[0] if w_up else None,
+                   **kwargs, table=table)
 
     @property
     def n_grid(self) -> int:
