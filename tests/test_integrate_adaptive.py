@@ -181,3 +181,44 @@ def test_partly_rejected_steps_serve_events_and_observers_from_the_tried_arrays(
     # the observed states are the accepted ones: the lanes' final states are exact to the
     # tolerance
     np.testing.assert_allclose(r.y[0], np.cos(w * 6.0), atol=1e-5)
+
+
+def test_step_cap_is_read_at_each_lane_step_start_from_the_arrays_the_rhs_saw():
+    # a cap of a state (|y1| = |x'| large: short steps) on lanes of different frequencies that
+    # reject tries at different passes: every try after the first reads the cap on an array the
+    # rhs was just evaluated on (a phase's memo serves it, no second evaluation on the mixed
+    # array of a partly rejected pass), and every accepted step obeys the cap of the state it
+    # started from
+    w = np.array([0.3, 8.0, 25.0, 1.0])
+    rhs_arrays: list[np.ndarray] = []
+    cap_arrays: list[np.ndarray] = []
+
+    def rhs(t, y, ctx, lanes):
+        rhs_arrays.append(y)
+        return oscillator(t, y, ctx, lanes)
+
+    def cap_of(y):
+        return 0.05 + 0.5 / (1.0 + np.abs(y[1]))
+
+    def h_cap(t, y, ctx, lanes):
+        cap_arrays.append(y)
+        return cap_of(y)
+
+    starts: dict[int, list[tuple[float, float]]] = {int(k): [(0.0, cap_of(osc_y0(1))[0])]
+                                                    for k in range(w.size)}
+
+    def on_step(t, y, ctx, lanes, mask):
+        keep = np.ones(t.size, dtype=bool) if mask is None else mask
+        for tk, ck, lk in zip(t[keep], cap_of(y)[keep], lanes[keep], strict=True):
+            starts[int(lk)].append((float(tk), float(ck)))
+
+    ctl = AdaptiveControl(rtol=1e-8, atol=1e-8, fac_max=2.0, h_cap=h_cap)
+    r = rk4_batch(rhs, 0.0, osc_y0(w.size), 1.0, 6.0, ctx=w, on_step=on_step, step_mask=True,
+                  adaptive=ctl)
+    assert np.all(r.status == STATUS_T_END)
+    assert int(np.max(r.steps)) > int(np.min(r.steps))  # lanes took different tries
+    assert all(any(c is a for a in rhs_arrays) for c in cap_arrays[1:])
+    for k, pts in starts.items():
+        t_k, cap_k = np.array(pts).T
+        assert np.all(np.diff(t_k) <= cap_k[:-1] * (1.0 + 1e-12)), k
+    np.testing.assert_allclose(r.y[0], np.cos(w * 6.0), atol=1e-5)

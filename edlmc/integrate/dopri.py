@@ -103,7 +103,9 @@ class AdaptiveLanes(ActiveLanes):
     ctl: AdaptiveControl = AdaptiveControl()
     h_next: Array | None = None
     capped: BoolArray | None = None
-    _after: tuple[Array, BoolArray] | None = None
+    #: each lane's ``h_cap`` at its current state (None: not computed yet, or no cap)
+    cap: Array | None = None
+    _after: tuple[Array, BoolArray, Array | None] | None = None
 
     @classmethod
     def start_adaptive(cls, pos: IntArray, t0: Array, y0: Array, dt: Array, t_end: Array,
@@ -122,7 +124,9 @@ class AdaptiveLanes(ActiveLanes):
         ctl = self.ctl
         h = np.minimum(self.h_next, self.te - self.t)
         if ctl.h_cap is not None:
-            h = np.minimum(h, ctl.h_cap(self.t, self.y, f.ctx, self.la))
+            if self.cap is None:
+                self.cap = ctl.h_cap(self.t, self.y, f.ctx, self.la)
+            h = np.minimum(h, self.cap)
         last = self.t + h >= self.te - self.snap
         h = np.where(last, self.te - self.t, h)
         y5, ks = dp5_stages(f, self.t, self.y, h, self.k1, self.la)
@@ -134,7 +138,8 @@ class AdaptiveLanes(ActiveLanes):
         with np.errstate(divide="ignore", invalid="ignore"):
             fac = np.where(np.isfinite(err), 0.9 * err ** -0.2, ctl.fac_min)
         fac = np.minimum(np.where(self.capped, 1.0, ctl.fac_max), np.maximum(ctl.fac_min, fac))
-        self._after = (np.minimum(h * fac, ctl.h_max), ~accept)
+        self._after = (np.minimum(h * fac, ctl.h_max), ~accept,
+                       self._cap_after(f, t5, y5, accept))
         if accept.all():  # the usual case: the step end is the array k7 was evaluated on
             ok = np.asarray(np.isfinite(y5).all(axis=0))
             return StepEnd(t=t5, y=y5, h=h, last=last, ok=ok, k_end=ks[-1])
@@ -144,9 +149,23 @@ class AdaptiveLanes(ActiveLanes):
                        last=last & accept, ok=ok, k_end=np.where(accept, ks[-1], self.k1),
                        t_tried=t5, y_tried=y5, accepted=accept)
 
+    def _cap_after(self, f: RhsCounter, t5: Array, y5: Array, accept: BoolArray
+                   ) -> Array | None:
+        """The lanes' ``h_cap`` for their next try: at the tried step end, the arrays the
+        step-end derivative was just evaluated on (a phase's memoised evaluation serves it;
+        the mixed array of a partly rejected pass would be evaluated again), and a rejected
+        lane's own, as it did not move. The cap is element-wise per lane, so it is the value
+        at the lane's next step start."""
+        if self.ctl.h_cap is None:
+            return None
+        assert self.cap is not None
+        cap = self.ctl.h_cap(t5, y5, f.ctx, self.la)
+        return cap if accept.all() else np.where(accept, cap, self.cap)
+
     def advance(self, s: StepEnd, keep: BoolArray | None) -> None:
         assert self._after is not None
-        h_next, capped = self._after
+        h_next, capped, cap = self._after
         self.h_next = h_next if keep is None else h_next[keep]
         self.capped = capped if keep is None else capped[keep]
+        self.cap = cap if keep is None or cap is None else cap[keep]
         super().advance(s, keep)
