@@ -8,6 +8,7 @@ reference is an uninterrupted in-process run; comparisons are exact and NaN-equa
 
 from __future__ import annotations
 
+import contextlib
 import os
 import signal
 import socket
@@ -213,12 +214,30 @@ def test_unguarded_script_with_workers_runs_once(camp, ref_dir, tmp_path):
 # item 16: Ctrl-C to the whole process group with 2 local workers
 # --------------------------------------------------------------------------------------
 
+@contextlib.contextmanager
+def _sigint_as_at_a_terminal() -> Iterator[None]:
+    """SIGINT with its default action while a child is started. A test run launched in the
+    background by a shell without job control (``make test &``) ignores SIGINT, a child
+    inherits that, and a Python child then keeps it ignored: the Ctrl-C a terminal user
+    sends would never reach the run under test."""
+    old = signal.getsignal(signal.SIGINT)
+    if old is not signal.SIG_IGN:
+        yield
+        return
+    signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, old)
+
+
 def test_ctrl_c_to_process_group_is_quiet_and_resumable(camp, ref_dir, tmp_path):
     out = tmp_path / "ctrl-c"
     cmd = [*_edlmc(), "campaign", "run", str(camp), "--out", str(out), "--workers", "2",
            "--chunk-size", str(CHUNK)]
-    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            env=ENV, start_new_session=True)
+    with _sigint_as_at_a_terminal():
+        proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                                text=True, env=ENV, start_new_session=True)
     try:
         _wait_for(lambda: len(_parts(out)) >= 1, 180, "the first Parquet part", proc)
         assert len(_parts(out)) < N_CHUNKS, "run finished before it could be interrupted"
