@@ -15,6 +15,7 @@ import stat
 import tempfile
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 from .config import ConfigError
 
@@ -81,6 +82,21 @@ def write_atomic(path: str | Path, write: Callable[[Path], None], force: bool = 
     return path
 
 
+def to_netcdf_local(ds, path: Path, **kwargs: Any) -> None:
+    """``ds.to_netcdf(path)`` with a lock of this process.
+
+    While a dask.distributed client is the default scheduler (a campaign's cluster is open),
+    xarray guards every netCDF write with a *distributed* lock: several round trips to the
+    scheduler per variable, ~1 s for a campaign's trajectories. A file written by one process
+    from in-memory arrays needs no such lock, so the write runs under dask's synchronous
+    scheduler, for which xarray takes a lock of this process; the file is the same.
+    """
+    import dask
+
+    with dask.config.set(scheduler="synchronous"):
+        ds.to_netcdf(path, **kwargs)
+
+
 def write_netcdf_atomic(ds, path: str | Path, force: bool = False) -> Path:
     """Write an xarray Dataset as netCDF (scipy engine, netCDF3: no extra dependency)."""
-    return write_atomic(path, lambda p: ds.to_netcdf(p, engine="scipy"), force=force)
+    return write_atomic(path, lambda p: to_netcdf_local(ds, p, engine="scipy"), force=force)

@@ -378,9 +378,9 @@ def _finish(store: CampaignStore, manifest: dict[str, Any], parts: list[Any],
     write_parquet(frontier, store.root / "frontier.parquet", static)
     ds = trade_dataset(cells, state.designs, {"trade": state.spec.trade.name,
                                               "spec_hash": manifest["spec_hash"]})
-    from ..io import write_atomic
+    from ..io import to_netcdf_local, write_atomic
 
-    write_atomic(store.root / "trade.nc", lambda tmp: ds.to_netcdf(tmp), force=True)
+    write_atomic(store.root / "trade.nc", lambda tmp: to_netcdf_local(ds, tmp), force=True)
     manifest.update(status="complete", cases_flown=flown, cases_reused=reused,
                     wall_s=round(wall, 3), cases_saved=saved,
                     frontier=frontier.to_dict(orient="records"))
