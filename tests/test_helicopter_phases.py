@@ -17,6 +17,7 @@ import pytest
 from edlmc import simulation as S
 from edlmc.atmospheres import ProfileBatch, load
 from edlmc.config import ConfigError
+from edlmc.phases import helicopter as H
 from edlmc.vehicles import inflow as I
 from edlmc.vehicles import load_vehicle, vehicle_from_mapping
 from edlmc.vehicles import rotor as R
@@ -158,6 +159,32 @@ def test_helicopter_step_halving_moves_nothing(paper_a) -> None:
     assert abs(res_half.metrics["alt_loss_release_to_hover_m"][0] - loss) < 0.05
     for ev in ("vrs_entry", "vrs_exit", "hover"):
         assert abs(res_half.events[ev]["t_s"][0] - res.events[ev]["t_s"][0]) < 5e-3, ev
+
+
+def test_adaptive_coast_agrees_with_a_fine_fixed_step_coast(monkeypatch) -> None:
+    """The separation coast steps adaptively at a tenth of the flight tolerances
+    (``COAST_TOL_FACTOR``): against the same flight with the coast in RK4 steps of 2 ms (the
+    other phases unchanged), the VRS exit and hover events agree to 0.1 ms and the altitude
+    loss to 1 mm, in a handful of tries instead of the 50 fixed 20 ms steps."""
+    ctl = H.SeparationCoastPhase(MAD).step_control()
+    assert ctl is not None and ctl.rtol == pytest.approx(0.1 * MAD.helicopter.flight_rtol)
+    res, _ = fly(MAD, record_every=0)
+    coast = next(s for s in res.phase_stats if s["phase"] == "heli_coast")
+    assert coast["steps"] < 15
+    init = H.SeparationCoastPhase.__init__
+
+    def fine_fixed(self, vehicle):
+        init(self, vehicle)
+        self.dt = 0.002
+
+    monkeypatch.setattr(H.SeparationCoastPhase, "__init__", fine_fixed)
+    monkeypatch.setattr(H.SeparationCoastPhase, "step_control", lambda self: None)
+    ref, _ = fly(MAD, record_every=0)
+    assert next(s for s in ref.phase_stats if s["phase"] == "heli_coast")["steps"] == 500
+    for ev in ("vrs_exit", "hover"):
+        assert abs(res.events[ev]["t_s"][0] - ref.events[ev]["t_s"][0]) < 1e-4, ev
+    key = "alt_loss_release_to_hover_m"
+    assert abs(res.metrics[key][0] - ref.metrics[key][0]) < 1e-3
 
 
 def test_paper_reproduction_mode_b_loses_more_altitude(paper_a) -> None:

@@ -111,6 +111,13 @@ HELICOPTER_METRICS = ("vrs_time_s", "energy_used_wh", "torque_saturation_s",
                       "min_separation_m", "closest_approach_m", "max_rotor_torque_nm",
                       "max_ct_sigma", "max_vrs_penetration", "max_rotor_power_w")
 
+#: The separation coast's share of the flight tolerances when it steps adaptively: on the
+#: 308-case ``mad-highlands`` chunk against RK4 at 5 ms, a tenth left every hover, VRS and
+#: separation error at or below that of the fixed 20 ms step, in 103 instead of 245
+#: evaluations per lane; the flight tolerances themselves (1e-6) let one case's hover height
+#: move by 0.20 m (docs/models.md#integration).
+COAST_TOL_FACTOR = 0.1
+
 
 @dataclass
 class FlightState:
@@ -222,12 +229,14 @@ class HeliFlightPhase(Phase):
         inflow_table(self.rp.xe_closure, self.rp.attenuation)  # build the table up front
 
     # ---- guidance (override) ---------------------------------------------------------------
-    def flight_control(self) -> AdaptiveControl | None:
+    def flight_control(self, tighten: float = 1.0) -> AdaptiveControl | None:
         """The adaptive stepping of braking and hover capture (``flight_rtol`` set):
         Dormand–Prince 5(4) on every row, timers included (their switching costs a few
-        rejected tries each; docs/models.md#integration); None: fixed-step RK4."""
+        rejected tries each; docs/models.md#integration); None: fixed-step RK4. ``tighten``
+        scales both tolerances (the separation coast's tenth)."""
         rtol = self.heli.flight_rtol
-        return None if rtol is None else AdaptiveControl(rtol=rtol, atol=1e-4)
+        return None if rtol is None else AdaptiveControl(rtol=tighten * rtol,
+                                                         atol=tighten * 1e-4)
 
     def command(self, t: Array, y: Array, ctx: CaseContext, lanes: IntArray, ad, up: Array,
                 east: Array, north: Array, v_h_brake: Array, n_act: Array, g_vec: Array,
@@ -534,6 +543,11 @@ class SeparationCoastPhase(HeliFlightPhase):
     name = "heli_coast"
     max_duration_s = 60.0
     emits_outcomes = (*HeliFlightPhase.emits_outcomes, "release_out_of_envelope")
+
+    def step_control(self) -> AdaptiveControl | None:
+        """Adaptive like braking (``flight_rtol`` set; ``dt_s`` is then the first try), at
+        :data:`COAST_TOL_FACTOR` of its tolerances: the coast's end is braking's start."""
+        return self.flight_control(COAST_TOL_FACTOR)
 
     def on_enter(self, t: Array, y: Array, ctx: CaseContext, lanes: IntArray) -> Array:
         return release_transition(self, t, y, ctx, lanes)
