@@ -97,6 +97,11 @@ class EntryEval:
 _OBSERVABLE = {"peak_deceleration": "decel_g", "peak_heating": "heat_w_cm2"}
 
 
+def _decel_g(acc: Array) -> Array:
+    """Sensed deceleration [Earth g] of the aerodynamic acceleration ``acc`` (3, m)."""
+    return np.sqrt(np.sum(acc * acc, axis=0)) / G0_EARTH
+
+
 @dataclass(frozen=True)
 class EntryExit:
     """What ends the entry phase, chosen by the chain builder from what follows it.
@@ -198,14 +203,23 @@ class EntryPhase(Phase):
         return np.where(decel >= self.vehicle.integration.entry_resolve_decel_g, cap, np.inf)
 
     # -- physics ---------------------------------------------------------------------------
-    def _evaluate(self, y: Array, ctx: CaseContext, lanes: IntArray) -> EntryEval:
+    def _aerothermal(self, y: Array, ctx: CaseContext, lanes: IntArray
+                     ) -> tuple[AirData, Array, Array]:
+        """Air data, aerodynamic acceleration (3, m) and stagnation heat rate [W m^-2]."""
         ad = air_data(y, ctx, lanes)
         acc, _ = self.capsule.accel(ad, ctx, lanes)
+        return ad, acc, self.capsule.heat_rate(ad, ctx, lanes)
+
+    def _observed(self, y: Array, ctx: CaseContext, lanes: IntArray) -> dict[str, Array]:
+        """The :data:`_OBSERVABLE` fields at states ``y``, without the derivative."""
+        _, acc, heat = self._aerothermal(y, ctx, lanes)
+        return {"decel_g": _decel_g(acc), "heat_w_cm2": heat * 1.0e-4}
+
+    def _evaluate(self, y: Array, ctx: CaseContext, lanes: IntArray) -> EntryEval:
+        ad, acc, heat = self._aerothermal(y, ctx, lanes)
         dy = kinematics_rhs(y, acc)
-        heat = self.capsule.heat_rate(ad, ctx, lanes)
         dy[self.layout.heat_load] = heat
-        return EntryEval(ad=ad, dy=dy, decel_g=np.sqrt(np.sum(acc * acc, axis=0)) / G0_EARTH,
-                         heat_w_cm2=heat * 1.0e-4)
+        return EntryEval(ad=ad, dy=dy, decel_g=_decel_g(acc), heat_w_cm2=heat * 1.0e-4)
 
     def evaluate(self, t: Array, y: Array, ctx: CaseContext, lanes: IntArray) -> EntryEval:
         """The entry physics at ``(t, y)``, memoised: the step-end events, observables and the
@@ -221,13 +235,13 @@ class EntryPhase(Phase):
 
     def _rates(self, t: Array, y: Array, ctx: CaseContext, lanes: IntArray) -> dict[str, Array]:
         """d/dt of the observables (:data:`_OBSERVABLE` fields) along the trajectory, by a
-        central difference of ±ε·(dy/dt); one pair of evaluations serves both peak events."""
+        central difference of ±ε·(dy/dt); one pair of evaluations of the air data, aerodynamics
+        and heating (not of the derivative) serves both peak events."""
         def compute() -> dict[str, Array]:
             f = self.evaluate(t, y, ctx, lanes).dy
-            hi = self._evaluate(y + _RATE_EPS_S * f, ctx, lanes)
-            lo = self._evaluate(y - _RATE_EPS_S * f, ctx, lanes)
-            return {k: (getattr(hi, k) - getattr(lo, k)) / (2.0 * _RATE_EPS_S)
-                    for k in _OBSERVABLE.values()}
+            hi = self._observed(y + _RATE_EPS_S * f, ctx, lanes)
+            lo = self._observed(y - _RATE_EPS_S * f, ctx, lanes)
+            return {k: (hi[k] - lo[k]) / (2.0 * _RATE_EPS_S) for k in _OBSERVABLE.values()}
 
         return self._rate_memo.get(None, y, lanes, compute)
 
