@@ -238,6 +238,33 @@ def test_local_workers_keep_glibc_allocator_defaults():
         cluster.close()
 
 
+def test_local_cluster_housekeeping_is_rare():
+    # with dask's defaults a worker's event loop (the 10 ms profiler, the 20 ms tick, the
+    # monitors) took 1.6 s of the GIL from an 18 s chunk; edlmc's local cluster turns the
+    # profiler off and makes the rest rarer, in the workers and in the campaign process
+    import dask
+
+    from edlmc.campaigns.executor import CLUSTER_CONFIG, start_local_cluster
+
+    def housekeeping(dask_worker):
+        w = dask_worker
+        return {"profile": "profile" in w.periodic_callbacks, "tick_s": w._tick_interval,
+                "memory_monitor_ms": w.periodic_callbacks["memory_monitor"].callback_time,
+                **{k: dask.config.get(k) for k in CLUSTER_CONFIG}}
+
+    cluster, client = start_local_cluster(1)
+    try:
+        (seen,) = client.run(housekeeping).values()
+        assert seen == {"profile": False, "tick_s": 1.0, "memory_monitor_ms": 1000.0,
+                        **CLUSTER_CONFIG}
+        assert cluster.scheduler._tick_interval == 1.0
+    finally:
+        client.close()
+        cluster.close()
+    # the settings held only while the cluster was built
+    assert dask.config.get("distributed.worker.profile.enabled") is True
+
+
 def test_interrupt_then_resume(camp, ref, tmp_path):
     out = tmp_path / "resume"
     with pytest.raises(KeyboardInterrupt):

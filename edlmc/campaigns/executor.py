@@ -215,11 +215,33 @@ def _quiet_distributed() -> Iterator[None]:
 WORKER_ENVIRON: dict[str, Any] = {"distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_":
                                   None}
 
+#: The local cluster's own housekeeping, made rarer. A worker runs its chunk in one thread and
+#: its event loop in another; whatever the loop does takes the GIL from the chunk. With dask's
+#: defaults the loop of a worker used 1.61 s of CPU during an 18 s chunk (8.9 %; measured per
+#: thread from ``/proc/self/task``), and the campaign process's loop (scheduler and nannies)
+#: 3.0 s during a 10,000-case campaign, on the same two cores as the workers:
+#:
+#: * the statistical profiler, which samples the chunk's stack every 10 ms for the
+#:   dashboard's profile page (~1.1 s of the 1.61): off;
+#: * the event loop's blocked-loop watchdog tick, every 20 ms (~0.26 s): every 1 s (it still
+#:   warns of a loop blocked for ``distributed.admin.tick.limit``, 3 s);
+#: * the system monitor (CPU, memory and network plots of the dashboard), every 0.5 s, and
+#:   the memory monitor (the spill, pause and restart thresholds), every 0.1 s (~0.2 s
+#:   together): every 5 s and 1 s. A chunk's memory grows over tens of seconds, so a check a
+#:   second still acts in time.
+#:
+#: With them the worker's loop used 0.08 s during the same chunk, and the campaign process's
+#: 0.6 s. Nothing here touches what a chunk computes.
+CLUSTER_CONFIG: dict[str, Any] = {"distributed.worker.profile.enabled": False,
+                                  "distributed.admin.tick.interval": "1s",
+                                  "distributed.admin.system-monitor.interval": "5s",
+                                  "distributed.worker.memory.monitor-interval": "1s"}
+
 
 def start_local_cluster(workers: int | None) -> tuple[Any, Any]:
     """``(LocalCluster, Client)`` of ``workers`` single-threaded worker processes (default:
     one per core) that ignore SIGINT, with glibc's default allocator settings
-    (:data:`WORKER_ENVIRON`)."""
+    (:data:`WORKER_ENVIRON`) and rarer housekeeping (:data:`CLUSTER_CONFIG`)."""
     import dask
     from distributed import Client, LocalCluster
 
@@ -228,11 +250,13 @@ def start_local_cluster(workers: int | None) -> tuple[Any, Any]:
     n = default_workers() if workers is None else int(workers)
     cluster = None
     try:
-        with _sigint_ignored(), dask.config.set(WORKER_ENVIRON):
+        # the scheduler, nannies and client read the settings when they are built; each
+        # nanny hands them to its worker process (and to a restarted one)
+        with _sigint_ignored(), dask.config.set({**WORKER_ENVIRON, **CLUSTER_CONFIG}):
             cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
                                    dashboard_address=":0", silence_logs=logging.ERROR,
                                    preload=["edlmc.campaigns._dask_worker"])
-        client = Client(cluster)
+            client = Client(cluster)
         client.wait_for_workers(1, timeout=WORKER_WAIT_S)
     except Exception as exc:  # noqa: BLE001 - any start failure is one line
         if cluster is not None:
