@@ -247,16 +247,20 @@ def test_local_cluster_housekeeping_is_rare():
     from edlmc.campaigns.executor import CLUSTER_CONFIG, start_local_cluster
 
     def housekeeping(dask_worker):
+        import gc
+
         w = dask_worker
         return {"profile": "profile" in w.periodic_callbacks, "tick_s": w._tick_interval,
+                # the preload froze the imported modules' objects out of full collections
+                "frozen": gc.get_freeze_count() > 50_000,
                 "memory_monitor_ms": w.periodic_callbacks["memory_monitor"].callback_time,
                 **{k: dask.config.get(k) for k in CLUSTER_CONFIG}}
 
     cluster, client = start_local_cluster(1)
     try:
         (seen,) = client.run(housekeeping).values()
-        assert seen == {"profile": False, "tick_s": 1.0, "memory_monitor_ms": 1000.0,
-                        **CLUSTER_CONFIG}
+        assert seen == {"profile": False, "tick_s": 1.0, "frozen": True,
+                        "memory_monitor_ms": 1000.0, **CLUSTER_CONFIG}
         assert cluster.scheduler._tick_interval == 1.0
     finally:
         client.close()
