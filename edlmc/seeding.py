@@ -12,6 +12,15 @@ they are computed with numpy for all cases at once. Each generator then takes it
 from a :class:`PoolWords` object (an ``ISeedSequence``, the interface numpy's bit generators
 accept for seeding), which costs ~3 µs.
 
+Where a case needs a single uniform draw from its stream (a dispersed input's uniform,
+truncated-normal or choice draw), :func:`spawned_uniforms` gives it without building the
+generators: PCG64 is O'Neill's 128-bit linear congruential generator with the XSL-RR output
+(M. E. O'Neill, "PCG: A family of simple fast space-efficient statistically good algorithms
+for random number generation", HMC-CS-2014-0905, 2014; numpy's ``PCG64`` documentation), so
+its seeding (``state = 0``, ``inc = 2·initseq + 1``, one step, ``state += initstate``, one
+step) and its first output are a few 128-bit multiplications done for all cases at once in
+64-bit halves, and ``Generator.random`` is the output's top 53 bits times 2⁻⁵³.
+
 The hash is numpy's ``SeedSequence`` (O'Neill's ``seed_seq_fe`` design; numpy's
 ``numpy/random/bit_generator.pyx``, ``mix_entropy`` and ``generate_state``). The tests
 (``tests/test_seeding.py``) compare it word for word with ``np.random.SeedSequence`` on
@@ -155,4 +164,55 @@ def spawned_generators(root_seed: int, case_ids: ArrayLike, index: int
             for w in words]
 
 
-__all__ = ["PoolWords", "spawned_generators", "spawned_seed_words"]
+U64 = NDArray[np.uint64]
+_M32 = np.uint64(_MASK32)
+# PCG64's 128-bit LCG multiplier (O'Neill 2014, PCG_DEFAULT_MULTIPLIER_128), in 64-bit halves
+_PCG_MULT_HI = np.uint64(0x2360ED051FC65DA4)
+_PCG_MULT_LO = np.uint64(0x4385DF649FCCF645)
+
+
+def _mulhi64(a: U64, b: U64 | np.uint64) -> U64:
+    """The high 64 bits of the 128-bit products ``a·b``, from 32-bit halves."""
+    s32 = np.uint64(32)
+    a0, a1, b0, b1 = a & _M32, a >> s32, b & _M32, b >> s32
+    p01, p10 = a0 * b1, a1 * b0
+    mid = ((a0 * b0) >> s32) + (p01 & _M32) + (p10 & _M32)
+    return a1 * b1 + (p01 >> s32) + (p10 >> s32) + (mid >> s32)
+
+
+def _pcg_step(hi: U64, lo: U64, inc_hi: U64, inc_lo: U64) -> tuple[U64, U64]:
+    """One LCG step ``state·M + inc`` modulo 2¹²⁸ of 128-bit states held as ``(hi, lo)``."""
+    m_lo = lo * _PCG_MULT_LO
+    m_hi = _mulhi64(lo, _PCG_MULT_LO) + lo * _PCG_MULT_HI + hi * _PCG_MULT_LO
+    new_lo = m_lo + inc_lo
+    carry = (new_lo < m_lo).astype(np.uint64)
+    return m_hi + inc_hi + carry, new_lo
+
+
+def spawned_uniforms(root_seed: int, case_ids: ArrayLike, index: int) -> NDArray[np.float64]:
+    """The first ``random()`` draw of every case's generator: bitwise
+    ``[g.random() for g in spawned_generators(root_seed, case_ids, index)]``, without the
+    generators (~0.1 µs per case instead of ~8)."""
+    ids = np.atleast_1d(np.asarray(case_ids, dtype=np.int64))
+    if not _one_word_ids(ids):
+        return np.array([g.random() for g in spawned_generators(root_seed, ids, index)],
+                        dtype=float)
+    w = spawned_seed_words(root_seed, ids, index)
+    one = np.uint64(1)
+    with np.errstate(over="ignore"):
+        # inc = (initseq << 1) | 1 with initseq = (w2, w3); initstate = (w0, w1)
+        inc_hi = (w[:, 2] << one) | (w[:, 3] >> np.uint64(63))
+        inc_lo = (w[:, 3] << one) | one
+        # state 0, one step (= inc), plus initstate, one step; then the draw's own step
+        lo = inc_lo + w[:, 1]
+        hi = inc_hi + w[:, 0] + (lo < inc_lo).astype(np.uint64)
+        for _ in range(2):
+            hi, lo = _pcg_step(hi, lo, inc_hi, inc_lo)
+        # XSL-RR: (hi ^ lo) rotated right by the top 6 bits of hi
+        x = hi ^ lo
+        rot = hi >> np.uint64(58)
+        out = (x >> rot) | (x << ((np.uint64(64) - rot) & np.uint64(63)))
+    return (out >> np.uint64(11)).astype(np.float64) * (1.0 / 9007199254740992.0)
+
+
+__all__ = ["PoolWords", "spawned_generators", "spawned_seed_words", "spawned_uniforms"]

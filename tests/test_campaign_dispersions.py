@@ -34,14 +34,17 @@ def _check_moments(d: Distribution, x: np.ndarray) -> None:
     assert abs(x.std(ddof=1) - sd) < 4.0 * sd / math.sqrt(n / 2.0), (d, x.std(ddof=1), sd)
 
 
-@pytest.mark.parametrize("dist", [
+DISTS = (
     Distribution(dist="normal", mean=-12.5, sd=0.07),
     Distribution(dist="truncated_normal", mean=256.0, sd=1.0, low=253.0, high=259.0),
     Distribution(dist="truncated_normal", mean=90.0, sd=5.0, low=75.0, high=90.0),
     Distribution(dist="uniform", low=8.0, high=11.0),
     Distribution(dist="choice", values=(1.0, 2.0, 5.0), weights=(0.5, 0.3, 0.2)),
     Distribution(dist="constant", value=3.5),
-])
+)
+
+
+@pytest.mark.parametrize("dist", DISTS)
 def test_distribution_moments_over_5000_draws(dist):
     x = sample_inputs({"x": dist}, root_seed=11, case_ids=IDS)["x"]
     assert x.shape == (N_DRAWS,)
@@ -89,6 +92,16 @@ def test_seeding_rule_and_independence_from_chunking():
     np.testing.assert_array_equal(whole["b"][50:80], part["b"])
     assert not np.array_equal(whole["a"], whole["b"])  # one stream per input
     assert len(input_generators(root, [1, 2, 3], "a")) == 3
+
+
+@pytest.mark.parametrize("dist", DISTS, ids=lambda d: d.dist)
+def test_inputs_are_each_cases_generator_draw_whatever_the_path(dist):
+    # a one-uniform distribution draws from the vectorised PCG64 (edlmc.seeding), the others
+    # from the generators: both are the case's own generator, bit for bit
+    root, ids = 4242, np.r_[np.arange(300), 2**32 - 1]
+    want = dist.sample(input_generators(root, ids, "entry.mass_kg"))
+    got = sample_inputs({"entry.mass_kg": dist}, root, ids)["entry.mass_kg"]
+    np.testing.assert_array_equal(got, want)
 
 
 def test_builtin_campaign_resolves_with_documented_entries():

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from edlmc.atmospheres.dispersion import STREAM_INDEX, case_generators
-from edlmc.seeding import PoolWords, spawned_generators, spawned_seed_words
+from edlmc.seeding import PoolWords, spawned_generators, spawned_seed_words, spawned_uniforms
 
 ROOTS = (0, 1, 12345, 2**32 - 1, 2**32, 2**64 + 7, 2**127 + 3)
 INDICES = (0, 1, 2**31 + 5, 2**32 - 1)
@@ -30,6 +30,21 @@ def test_generators_draw_what_numpy_generators_draw():
         ref = np.random.Generator(np.random.PCG64(np.random.SeedSequence(2026, spawn_key=(i, 77))))
         np.testing.assert_array_equal(g.standard_normal(50), ref.standard_normal(50))
         np.testing.assert_array_equal(g.random(7), ref.random(7))
+
+
+@pytest.mark.parametrize("root", ROOTS)
+@pytest.mark.parametrize("index", INDICES)
+def test_first_uniforms_are_numpy_generators_first_random(root, index):
+    # the vectorised PCG64 (seeding, one step, XSL-RR, 53 bits) against numpy's own
+    # Generator(PCG64(SeedSequence(...))).random(), bit for bit; 2**32 + 3 takes the
+    # generators' path
+    ids = np.r_[0, 1, 2**31, 2**32 - 1, 2**32 + 3,
+                np.random.default_rng(root % 2**32).integers(0, 2**32, 400)]
+    want = np.array([np.random.Generator(np.random.PCG64(
+        np.random.SeedSequence(root, spawn_key=(int(i), index)))).random() for i in ids])
+    got = spawned_uniforms(root, ids, index)
+    assert got.dtype == np.float64
+    np.testing.assert_array_equal(got, want)
 
 
 def test_each_case_has_its_own_generator_state():

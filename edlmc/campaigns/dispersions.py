@@ -45,6 +45,7 @@ from numpy.typing import ArrayLike, NDArray
 from ..atmospheres.dispersion import DensityDispersion, case_generators, stream_index
 from ..atmospheres.winds import WindDispersion
 from ..config import ConfigError, choice, num
+from ..seeding import spawned_uniforms
 from ..vehicles.params import KeyInfo, vehicle_keys
 from ..vehicles.spec import VehicleSpec
 
@@ -297,7 +298,17 @@ class Distribution:
         if d == "normal":
             z = np.array([g.standard_normal() for g in gens], dtype=float)
             return float(self.mean) + float(self.sd) * z  # type: ignore[arg-type]
-        u = np.array([g.random() for g in gens], dtype=float)
+        return self.from_uniform(np.array([g.random() for g in gens], dtype=float))
+
+    @property
+    def draws_uniform(self) -> bool:
+        """Whether a case's value is a function of one ``random()`` draw of its stream."""
+        return self.dist in ("uniform", "truncated_normal", "choice")
+
+    def from_uniform(self, u: Array) -> Array:
+        """The values of a :attr:`draws_uniform` distribution at uniform draws ``u``
+        (inverse transform)."""
+        d = self.dist
         if d == "uniform":
             lo, hi = float(self.low), float(self.high)  # type: ignore[arg-type]
             return lo + (hi - lo) * u
@@ -307,6 +318,8 @@ class Distribution:
             a, b = self._ab()
             x = truncnorm.ppf(u, a, b, loc=self.mean, scale=self.sd)
             return np.clip(np.asarray(x, dtype=float), self.low, self.high)
+        if d != "choice":
+            raise ValueError(f"a {d!r} distribution is not drawn from one uniform")
         cum = np.cumsum(self._weights())
         idx = np.minimum(np.searchsorted(cum, u, side="right"), len(self.values) - 1)
         return np.asarray(self.values, dtype=float)[idx]
@@ -384,8 +397,19 @@ def sample_inputs(dispersions: Mapping[str, Distribution], root_seed: int,
                   case_ids: ArrayLike) -> dict[str, Array]:
     """Per-case values (campaign units) of resolved ``dispersions`` for ``case_ids``."""
     ids = np.atleast_1d(np.asarray(case_ids, dtype=np.int64))
-    return {name: dist.sample(input_generators(root_seed, ids, name))
+    return {name: _sample_input(dist, root_seed, ids, name)
             for name, dist in dispersions.items()}
+
+
+def _sample_input(dist: Distribution, root_seed: int, ids: NDArray[np.int64], name: str
+                  ) -> Array:
+    """``dist.sample(input_generators(root_seed, ids, name))``; a one-uniform distribution
+    takes its draws from :func:`~edlmc.seeding.spawned_uniforms` (bitwise the generators'
+    first ``random()``, without building them)."""
+    if dist.draws_uniform:
+        s = stream_name(name)
+        return dist.from_uniform(spawned_uniforms(int(root_seed), ids, stream_index(s)))
+    return dist.sample(input_generators(root_seed, ids, name))
 
 
 __all__ = [
