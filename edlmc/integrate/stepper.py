@@ -31,8 +31,19 @@ from .core import (
 )
 
 
+def freeze(a: Array) -> Array:
+    """``a`` made read-only where it owns its data (not a view): what the integrator hands to
+    the physics is then never changed after the fact, so a phase's memo
+    (:class:`edlmc.phases.dynamics.StateMemo`) can trust it without a copy."""
+    if a.base is None and a.flags.writeable:
+        a.flags.writeable = False
+    return a
+
+
 class RhsCounter:
-    """Per-call evaluation counter wrapping the right-hand side (no global state)."""
+    """Per-call evaluation counter wrapping the right-hand side (no global state). The states
+    and times it passes on are frozen (:func:`freeze`): a stage's arrays are read by the
+    physics, the events and the observers, never written."""
 
     __slots__ = ("rhs", "ctx", "calls", "lane_evals")
 
@@ -45,7 +56,7 @@ class RhsCounter:
     def __call__(self, t: Array, y: Array, lanes: IntArray) -> Array:
         self.calls += 1
         self.lane_evals += t.size
-        dy = np.asarray(self.rhs(t, y, self.ctx, lanes), dtype=float)
+        dy = np.asarray(self.rhs(freeze(t), freeze(y), self.ctx, lanes), dtype=float)
         if dy.shape != y.shape:
             raise ValueError(f"rhs returned shape {dy.shape}, expected {y.shape}")
         return dy

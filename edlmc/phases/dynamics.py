@@ -57,8 +57,10 @@ class StateMemo:
     step's first stage at the same state arrays; a phase routes them through one memo so the
     physics there is computed once. A hit needs the very same array objects (the memo keeps
     them alive, so their identities cannot be reused) and unchanged contents (copies are
-    compared, so an array modified in place is recomputed). ``t=None``: the quantity does not
-    depend on time.
+    compared, so an array modified in place is recomputed; a read-only array that owns its
+    data, as the integrator passes them (:func:`edlmc.integrate.stepper.freeze`), cannot
+    change and is neither copied nor compared). ``t=None``: the quantity does not depend on
+    time.
     """
 
     __slots__ = ("_entry",)
@@ -68,12 +70,24 @@ class StateMemo:
 
     def get(self, t: Array | None, y: Array, lanes: IntArray, compute: Callable[[], Any]) -> Any:
         e = self._entry
-        if (e is not None and e[0] is y and e[1] is t and e[2] is lanes
-                and np.array_equal(e[3], y) and (t is None or np.array_equal(e[4], t))):
-            return e[5]
+        if e is not None and e[0] is y and e[1] is t and e[2] is lanes:
+            if e[3] is None:  # held read-only: unchanged while it stays so
+                if _read_only(y) and (t is None or _read_only(t)):
+                    return e[5]
+            elif np.array_equal(e[3], y) and (t is None or np.array_equal(e[4], t)):
+                return e[5]
         value = compute()
-        self._entry = (y, t, lanes, y.copy(), None if t is None else t.copy(), value)
+        if _read_only(y) and (t is None or _read_only(t)):
+            self._entry = (y, t, lanes, None, None, value)
+        else:
+            self._entry = (y, t, lanes, y.copy(), None if t is None else t.copy(), value)
         return value
+
+
+def _read_only(a: Array) -> bool:
+    """Whether ``a`` owns its data and cannot be written (a view could change through its
+    base)."""
+    return a.base is None and not a.flags.writeable
 
 
 def frozen_params(params: Mapping[str, Any]) -> Mapping[str, Array]:

@@ -1,0 +1,71 @@
+"""The one-entry state memo of the phases (edlmc.phases.dynamics.StateMemo) and the read-only
+states the integrator hands the physics (edlmc.integrate.stepper.freeze)."""
+
+import numpy as np
+import pytest
+
+from edlmc.integrate.stepper import RhsCounter, freeze
+from edlmc.phases.dynamics import StateMemo
+
+
+def _counting():
+    calls = []
+
+    def compute():
+        calls.append(1)
+        return len(calls)
+
+    return calls, compute
+
+
+def test_writeable_state_changed_in_place_is_recomputed():
+    memo, (calls, compute) = StateMemo(), _counting()
+    y, t, lanes = np.ones((3, 4)), np.zeros(4), np.arange(4)
+    assert memo.get(t, y, lanes, compute) == 1
+    assert memo.get(t, y, lanes, compute) == 1  # same arrays, same contents: a hit
+    y[0, 2] = 5.0
+    assert memo.get(t, y, lanes, compute) == 2  # changed in place: recomputed
+    t[1] = 1.0
+    assert memo.get(t, y, lanes, compute) == 3
+    assert memo.get(t, y.copy(), lanes, compute) == 4  # another array: a miss
+    assert len(calls) == 4
+
+
+def test_read_only_state_is_trusted_without_a_copy():
+    memo, (calls, compute) = StateMemo(), _counting()
+    y, t, lanes = freeze(np.ones((3, 4))), freeze(np.zeros(4)), np.arange(4)
+    assert memo.get(t, y, lanes, compute) == 1
+    assert memo.get(t, y, lanes, compute) == 1
+    assert memo._entry[3] is None  # nothing copied
+    with pytest.raises(ValueError):
+        y[0, 0] = 2.0  # the integrator's states cannot be written
+    # made writeable again (nothing in edlmc does): no longer trusted, recomputed
+    y.flags.writeable = True
+    assert memo.get(t, y, lanes, compute) == 2
+    assert len(calls) == 2
+
+
+def test_a_view_is_never_trusted_by_its_flag():
+    base = np.ones((3, 4))
+    view = base[:, :2]
+    view.flags.writeable = False
+    memo, (calls, compute) = StateMemo(), _counting()
+    assert freeze(view) is view and view.base is base
+    memo.get(None, view, np.arange(2), compute)
+    base[0, 0] = 7.0  # changes the read-only view through its base
+    memo.get(None, view, np.arange(2), compute)
+    assert len(calls) == 2
+
+
+def test_rhs_counter_hands_the_physics_read_only_states():
+    seen = []
+
+    def rhs(t, y, ctx, lanes):
+        seen.append((t.flags.writeable, y.flags.writeable))
+        return -y
+
+    f = RhsCounter(rhs, None)
+    y, t = np.ones((2, 3)), np.zeros(3)
+    dy = f(t, y, np.arange(3))
+    assert seen == [(False, False)] and dy.flags.writeable  # the derivative stays writeable
+    assert f.calls == 1 and f.lane_evals == 3
