@@ -69,3 +69,24 @@ def test_rhs_counter_hands_the_physics_read_only_states():
     dy = f(t, y, np.arange(3))
     assert seen == [(False, False)] and dy.flags.writeable  # the derivative stays writeable
     assert f.calls == 1 and f.lane_evals == 3
+
+
+def test_case_parameters_are_kept_for_the_integrators_lanes():
+    from edlmc.phases.dynamics import CaseContext
+    from edlmc.simulation import resolve_atmosphere
+
+    n = 6
+    ctx = CaseContext(atmosphere=resolve_atmosphere("mars-nominal"), site_elevation_m=np.zeros(n),
+                      mass_kg=np.ones(n), params={"k": np.arange(n) * 10.0})
+    lanes = freeze(np.array([4, 1, 2]))
+    first = ctx.p("k", lanes)
+    np.testing.assert_array_equal(first, [40.0, 10.0, 20.0])
+    assert ctx.p("k", lanes) is first  # the same read-only lanes: the kept values
+    with pytest.raises(ValueError):
+        first[0] = 0.0  # shared between readers, so read-only
+    other = freeze(np.array([4, 1, 2]))
+    assert ctx.p("k", other) is not first  # another lanes array: gathered again
+    plain = np.array([0, 5])  # writeable lanes could change: never kept
+    np.testing.assert_array_equal(ctx.p("k", plain), [0.0, 50.0])
+    plain[1] = 3
+    np.testing.assert_array_equal(ctx.p("k", plain), [0.0, 30.0])

@@ -17,7 +17,7 @@ finish are retired into :class:`LaneOutputs` and the active set is compacted.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, TypeVar
 
 import numpy as np
 
@@ -30,8 +30,10 @@ from .core import (
     IntArray,
 )
 
+_ArrayT = TypeVar("_ArrayT", bound=np.ndarray)
 
-def freeze(a: Array) -> Array:
+
+def freeze(a: _ArrayT) -> _ArrayT:
     """``a`` made read-only where it owns its data (not a view): what the integrator hands to
     the physics is then never changed after the fact, so a phase's memo
     (:class:`edlmc.phases.dynamics.StateMemo`) can trust it without a copy."""
@@ -41,8 +43,8 @@ def freeze(a: Array) -> Array:
 
 
 class RhsCounter:
-    """Per-call evaluation counter wrapping the right-hand side (no global state). The states
-    and times it passes on are frozen (:func:`freeze`): a stage's arrays are read by the
+    """Per-call evaluation counter wrapping the right-hand side (no global state). The states,
+    times and lanes it passes on are frozen (:func:`freeze`): a stage's arrays are read by the
     physics, the events and the observers, never written."""
 
     __slots__ = ("rhs", "ctx", "calls", "lane_evals")
@@ -56,7 +58,7 @@ class RhsCounter:
     def __call__(self, t: Array, y: Array, lanes: IntArray) -> Array:
         self.calls += 1
         self.lane_evals += t.size
-        dy = np.asarray(self.rhs(freeze(t), freeze(y), self.ctx, lanes), dtype=float)
+        dy = np.asarray(self.rhs(freeze(t), freeze(y), self.ctx, freeze(lanes)), dtype=float)
         if dy.shape != y.shape:
             raise ValueError(f"rhs returned shape {dy.shape}, expected {y.shape}")
         return dy

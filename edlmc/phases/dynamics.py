@@ -84,7 +84,7 @@ class StateMemo:
         return value
 
 
-def _read_only(a: Array) -> bool:
+def _read_only(a: np.ndarray) -> bool:
     """Whether ``a`` owns its data and cannot be written (a view could change through its
     base)."""
     return a.base is None and not a.flags.writeable
@@ -124,6 +124,9 @@ class CaseContext:
     metrics: dict[str, Array] = field(default_factory=dict)
     #: memo of :func:`air_data` (events and observables at a step end share one evaluation)
     air_memo: StateMemo = field(default_factory=StateMemo, repr=False, compare=False)
+    #: :meth:`p`'s last values per name, with the lanes array they were gathered for
+    _p_kept: dict[str, tuple[IntArray, Array]] = field(default_factory=dict, init=False,
+                                                      repr=False, compare=False)
     _states: dict[type, Any] = field(default_factory=dict, init=False, repr=False,
                                      compare=False)
 
@@ -135,8 +138,19 @@ class CaseContext:
         return int(self.mass_kg.shape[0])
 
     def p(self, name: str, lanes: IntArray) -> Array:
-        """Per-case parameter ``name`` (a dotted vehicle key) for the active ``lanes``."""
-        return self.params[name][lanes]
+        """Per-case parameter ``name`` (a dotted vehicle key) for the active ``lanes``,
+        read-only. The values of the last read-only ``lanes`` array (the integrator's, see
+        :func:`edlmc.integrate.stepper.freeze`) are kept per name: the stages of a step and
+        the steps until the lanes change read the same ones, and the gathers were ~3 % of a
+        chunk."""
+        kept = self._p_kept.get(name)
+        if kept is not None and kept[0] is lanes and _read_only(lanes):
+            return kept[1]
+        values = self.params[name][lanes]
+        values.flags.writeable = False
+        if _read_only(lanes):
+            self._p_kept[name] = (lanes, values)
+        return values
 
     @property
     def budget(self) -> MassBudget:

@@ -252,7 +252,7 @@ class HeliFlightPhase(Phase):
         return self._memo.get(t, y, lanes, lambda: self._evaluate(t, y, ctx, lanes))
 
     def _evaluate(self, t: Array, y: Array, ctx: CaseContext, lanes: IntArray) -> HeliEval:
-        p = lambda name: ctx.params[name][lanes]  # noqa: E731
+        p = lambda name: ctx.p(name, lanes)  # noqa: E731
         rp = self.rp
         ix = self.layout
         r = y[ix.r]
@@ -553,7 +553,7 @@ class SeparationCoastPhase(HeliFlightPhase):
         return release_transition(self, t, y, ctx, lanes)
 
     def check_on_entry(self, t, y, ctx, lanes):
-        p = lambda name: ctx.params[name][lanes]  # noqa: E731
+        p = lambda name: ctx.p(name, lanes)  # noqa: E731
         agl = ctx.metrics["release_alt_agl_m"][lanes]
         spd = ctx.state_of(ReleaseState).speed_mps[lanes]
         lo, hi = p("helicopter.release.agl_min_m"), p("helicopter.release.agl_max_m")
@@ -600,7 +600,7 @@ class BrakingPhase(HeliFlightPhase):
         return self.flight_control()
 
     def on_enter(self, t, y, ctx, lanes):
-        p = lambda name: ctx.params[name][lanes]  # noqa: E731
+        p = lambda name: ctx.p(name, lanes)  # noqa: E731
         ix = self.layout
         up = local_up_east_north(y[ix.r])[0]
         descent = -gd.dot(air_data(y, ctx, lanes).v_air, up)
@@ -624,7 +624,7 @@ class BrakingPhase(HeliFlightPhase):
 
     def command(self, t, y, ctx, lanes, ad, up, east, north, v_h_brake, n_act, g_vec,
                 drag):
-        p = lambda name: ctx.params[name][lanes]  # noqa: E731
+        p = lambda name: ctx.p(name, lanes)  # noqa: E731
         ix = self.layout
         va = ad.v_air
         st = ctx.state_of(BrakeState)
@@ -700,7 +700,7 @@ class HoverCapturePhase(HeliFlightPhase):
 
     def command(self, t, y, ctx, lanes, ad, up, east, north, v_h_brake, n_act, g_vec,
                 drag):
-        p = lambda name: ctx.params[name][lanes]  # noqa: E731
+        p = lambda name: ctx.p(name, lanes)  # noqa: E731
         # hover is air-relative (docs/models.md#hover-and-failures): the hold point moves with the
         # air at the helicopter, so the position error is the air-relative displacement since
         # capture entry. (A hold point drifting at the capture-entry wind left a steady air speed of
@@ -784,7 +784,7 @@ def release_transition(phase: HeliFlightPhase, t: Array, y: Array, ctx: CaseCont
                        lanes: IntArray) -> Array:
     """Split the suspended system into backshell (``backshell_r``, ``backshell_v``) and
     helicopter (the body's ``r``, ``v``)."""
-    p = lambda name: ctx.params[name][lanes]  # noqa: E731
+    p = lambda name: ctx.p(name, lanes)  # noqa: E731
     ix = phase.layout
     y = y.copy()
     up, east, north, _ = local_up_east_north(y[ix.r])
