@@ -180,13 +180,16 @@ def _mulhi64(a: U64, b: U64 | np.uint64) -> U64:
     return a1 * b1 + (p01 >> s32) + (p10 >> s32) + (mid >> s32)
 
 
+def _add128(a_hi: U64, a_lo: U64, b_hi: U64, b_lo: U64) -> tuple[U64, U64]:
+    """``a + b`` modulo 2¹²⁸ of 128-bit numbers held as ``(hi, lo)``."""
+    lo = a_lo + b_lo
+    return a_hi + b_hi + (lo < a_lo).astype(np.uint64), lo
+
+
 def _pcg_step(hi: U64, lo: U64, inc_hi: U64, inc_lo: U64) -> tuple[U64, U64]:
     """One LCG step ``state·M + inc`` modulo 2¹²⁸ of 128-bit states held as ``(hi, lo)``."""
-    m_lo = lo * _PCG_MULT_LO
     m_hi = _mulhi64(lo, _PCG_MULT_LO) + lo * _PCG_MULT_HI + hi * _PCG_MULT_LO
-    new_lo = m_lo + inc_lo
-    carry = (new_lo < m_lo).astype(np.uint64)
-    return m_hi + inc_hi + carry, new_lo
+    return _add128(m_hi, lo * _PCG_MULT_LO, inc_hi, inc_lo)
 
 
 def spawned_uniforms(root_seed: int, case_ids: ArrayLike, index: int) -> NDArray[np.float64]:
@@ -204,8 +207,7 @@ def spawned_uniforms(root_seed: int, case_ids: ArrayLike, index: int) -> NDArray
         inc_hi = (w[:, 2] << one) | (w[:, 3] >> np.uint64(63))
         inc_lo = (w[:, 3] << one) | one
         # state 0, one step (= inc), plus initstate, one step; then the draw's own step
-        lo = inc_lo + w[:, 1]
-        hi = inc_hi + w[:, 0] + (lo < inc_lo).astype(np.uint64)
+        hi, lo = _add128(inc_hi, inc_lo, w[:, 0], w[:, 1])
         for _ in range(2):
             hi, lo = _pcg_step(hi, lo, inc_hi, inc_lo)
         # XSL-RR: (hi ^ lo) rotated right by the top 6 bits of hi

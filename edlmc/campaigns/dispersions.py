@@ -148,11 +148,17 @@ def stream_name(name: str) -> str:
     return "input." + LEGACY_STREAMS.get(name, name)
 
 
+def input_stream_index(name: str) -> int:
+    """Spawn-key index of input ``name``'s stream: ``stream_index(stream_name(name))``."""
+    return stream_index(stream_name(name))
+
+
 def input_generators(root_seed: int, case_ids: ArrayLike, name: str) -> list[np.random.Generator]:
     """One generator per case for input ``name``:
-    ``SeedSequence(root_seed, spawn_key=(case_id, stream_index(stream_name(name))))``."""
+    ``SeedSequence(root_seed, spawn_key=(case_id, input_stream_index(name)))``."""
     s = stream_name(name)
-    return case_generators(root_seed, case_ids, streams=(s,), indices={s: stream_index(s)})[s]
+    return case_generators(root_seed, case_ids, streams=(s,),
+                           indices={s: input_stream_index(name)})[s]
 
 
 @dataclass(frozen=True)
@@ -407,12 +413,12 @@ def _sample_input(dist: Distribution, root_seed: int, ids: NDArray[np.int64], na
     takes its draws from :func:`~edlmc.seeding.spawned_uniforms` (bitwise the generators'
     first ``random()``, without building them)."""
     if dist.draws_uniform:
-        s = stream_name(name)
-        return dist.from_uniform(spawned_uniforms(int(root_seed), ids, stream_index(s)))
+        return dist.from_uniform(spawned_uniforms(int(root_seed), ids, input_stream_index(name)))
     return dist.sample(input_generators(root_seed, ids, name))
 
 
 __all__ = [
     "ATMOSPHERE_INPUTS", "DIST_KINDS", "Distribution", "InputRef", "LEGACY_STREAMS",
-    "flatten_dispersions", "input_generators", "input_registry", "sample_inputs", "stream_name",
+    "flatten_dispersions", "input_generators", "input_registry", "input_stream_index",
+    "sample_inputs", "stream_name",
 ]
