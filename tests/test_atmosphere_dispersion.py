@@ -357,6 +357,34 @@ def test_batch_holds_its_columns_once_and_samples_them(n_cases):
     np.testing.assert_array_equal(batch.sample(h, lanes)["u_east"], got["u_east"])
 
 
+def test_kept_brackets_sample_bit_for_bit_as_a_fresh_batch():
+    """The brackets kept between samples (edlmc/atmospheres/brackets.py) give the values a
+    batch that never sampled before gives, on every path: no lane moved, a few, most, a new
+    lane set, the doubled lanes of a body pair, more sets than are kept, below and above the
+    grid."""
+    ids = np.arange(60)
+    batch, _ = realize_cases(BASE, 31, ids, site_elevation_m=-1500.0, **_full_options())
+    rng = np.random.default_rng(7)
+    lanes = np.sort(rng.choice(ids.size, 40, replace=False))
+    h = rng.uniform(H[0] + 1.0e3, H[-1] - 1.0e3, lanes.size)
+    dh = H[1] - H[0]
+    steps = [(h, lanes), (h + 0.1, lanes),  # none moved
+             (h + np.where(np.arange(lanes.size) < 3, 2.0 * dh, 0.0), lanes),  # three moved
+             (h - 3.0 * dh, lanes),  # all moved
+             (h[:30], lanes[:30]),  # lanes retired: a new set
+             (np.r_[h, h + 50.0], np.r_[lanes, lanes]),  # a pair of bodies
+             (np.r_[h, h + 60.0], np.r_[lanes, lanes]),
+             (h[:30] + dh, lanes[:30])]
+    steps += [(h[:n], lanes[:n]) for n in (5, 6, 7, 8, 9)]  # more sets than are kept
+    steps += [(h[:5] + dh, lanes[:5]), (np.full(9, H[0] - 500.0), lanes[:9]),
+              (np.full(9, H[-1] + 500.0), lanes[:9]), (h, lanes[::-1])]
+    for j, (hj, lj) in enumerate(steps):
+        got = batch.sample(hj, lj)
+        fresh = dataclasses.replace(batch).sample(hj, lj)
+        for key, want in fresh.items():
+            np.testing.assert_array_equal(got[key], want, err_msg=f"step {j}: {key}")
+
+
 def test_case_independent_of_batch_composition():
     rng = np.random.default_rng(5)
     ids = rng.permutation(np.arange(100, 150))

@@ -28,6 +28,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ..constants import G_AREOID_COLUMN, R_GAS_MARS, gamma_co2_mix
+from .brackets import BracketCache
 
 Array = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -314,6 +315,7 @@ class ProfileBatch:
                 row.reshape(ng, nc)[...] = x
         # one case: the per-case layout (F, n_grid) is the shared one
         self._packed, self._shared = table, nc == 1
+        self._brackets = BracketCache(table, nc)
         views = [row.reshape(ng, nc) for row in table]
         self.ln_rho, self.ln_p, self.T, self.u_east, self.v_north = views[:5]
         if self.w_up is not None:
@@ -416,20 +418,17 @@ class ProfileBatch:
         c = self._lane_cols(lanes, h.size)
         if c is not None:
             c = c.reshape(-1)
-        # np.take gathers several times faster than fancy indexing
-        if self._shared:
+        if self._shared:  # one small table: gathered at each call
             lo = np.take(self._packed, i, axis=1)
-            hi = np.take(self._packed, i + 1, axis=1)
-        else:
+            slope = np.take(self._packed, i + 1, axis=1) - lo
+        else:  # the chunk's table: each lane's brackets kept while it stays between them
             assert c is not None  # per-case columns mean n_cases > 1, so lanes were resolved
-            k = i * self.n_cases + c
-            lo = np.take(self._packed, k, axis=1)
-            hi = np.take(self._packed, k + self.n_cases, axis=1)
+            lo, slope = self._brackets.values(i * self.n_cases + c, c)
         # lo + w (hi - lo); packed fields 0-1 (ln rho, ln p) extend with the end slopes
         # outside the grid, fields 2-5 (T, winds) hold their end values (w clamped to [0, 1])
-        vals = hi - lo
-        vals[:2] *= w
-        vals[2:] *= np.minimum(np.maximum(w, 0.0), 1.0)
+        vals = np.empty_like(lo)
+        np.multiply(slope[:2], w, out=vals[:2])
+        np.multiply(slope[2:], np.minimum(np.maximum(w, 0.0), 1.0), out=vals[2:])
         vals += lo
         ln_rho, ln_p, T, u, v = vals[:5]
         wz = vals[5] if vals.shape[0] == 6 else np.zeros_like(T)
