@@ -66,14 +66,29 @@ class AdaptiveControl:
             raise ValueError("rtol, atol and h_max must be > 0")
 
 
+def _weighted_sum(coefs: tuple[float, ...], ks: list[Array], h: Array,
+                  rows: list[int] | None = None) -> Array:
+    """``h · Σ c_j k_j`` over the first ``len(coefs)`` stages (only their rows ``rows``, if
+    given), in one new array: the arithmetic of ``h * sum(c * k for ... if c != 0.0)``
+    (Python's ``sum`` starts from 0), accumulated in place instead of in a new state-sized
+    array per term (a pass allocated ~30 of them)."""
+    terms = [(c, k if rows is None else np.take(k, rows, axis=0))
+             for c, k in zip(coefs, ks, strict=False) if c != 0.0]
+    acc = np.multiply(terms[0][1], terms[0][0])
+    np.add(acc, 0.0, out=acc)  # sum's start, 0 + x (which makes -0.0 into 0.0)
+    tmp = np.empty_like(acc)
+    for c, k in terms[1:]:
+        np.add(acc, np.multiply(k, c, out=tmp), out=acc)
+    return np.multiply(acc, h, out=acc)
+
+
 def dp5_stages(f: RhsCounter, t: Array, y: Array, h: Array, k1: Array,
                lanes: IntArray) -> tuple[Array, list[Array]]:
     """The fifth-order solution of one step of size ``h`` and its stages ``k1..k6``."""
     ks = [k1]
     for i in range(1, 6):
-        acc = sum(a * k for a, k in zip(_A[i], ks, strict=False) if a != 0.0)
-        ks.append(f(t + _C[i] * h, y + h * acc, lanes))
-    y5 = y + h * sum(b * k for b, k in zip(_B, ks, strict=True) if b != 0.0)
+        ks.append(f(t + _C[i] * h, y + _weighted_sum(_A[i], ks, h), lanes))
+    y5 = y + _weighted_sum(_B, ks, h)
     return y5, ks
 
 
@@ -86,10 +101,10 @@ def dp5_partial(f: RhsCounter, t: Array, y: Array, h: Array, k1: Array,
 
 def _error(ctl: AdaptiveControl, y: Array, y5: Array, h: Array, ks: list[Array]) -> Array:
     """The scaled error of each lane (NaN where the step is not finite)."""
-    if ctl.error_rows is not None:
-        rows = list(ctl.error_rows)
-        y, y5, ks = y[rows], y5[rows], [k[rows] for k in ks]
-    err = h * sum(e * k for e, k in zip(_E, ks, strict=True) if e != 0.0)
+    rows = None if ctl.error_rows is None else list(ctl.error_rows)
+    if rows is not None:
+        y, y5 = y[rows], y5[rows]
+    err = _weighted_sum(_E, ks, h, rows)
     scale = ctl.atol + ctl.rtol * np.maximum(np.abs(y), np.abs(y5))
     return np.max(np.abs(err) / scale, axis=0)
 
