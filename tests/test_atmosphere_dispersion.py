@@ -378,6 +378,9 @@ def test_kept_brackets_sample_bit_for_bit_as_a_fresh_batch():
     steps += [(h[:n], lanes[:n]) for n in (5, 6, 7, 8, 9)]  # more sets than are kept
     steps += [(h[:5] + dh, lanes[:5]), (np.full(9, H[0] - 500.0), lanes[:9]),
               (np.full(9, H[-1] + 500.0), lanes[:9]), (h, lanes[::-1])]
+    frozen = lanes.copy()
+    frozen.flags.writeable = False  # the integrator's lanes: kept by reference
+    steps += [(h, frozen), (h + 2.0 * dh, frozen), (h, lanes)]
     for j, (hj, lj) in enumerate(steps):
         got = batch.sample(hj, lj)
         fresh = dataclasses.replace(batch).sample(hj, lj)

@@ -90,3 +90,25 @@ def test_case_parameters_are_kept_for_the_integrators_lanes():
     np.testing.assert_array_equal(ctx.p("k", plain), [0.0, 50.0])
     plain[1] = 3
     np.testing.assert_array_equal(ctx.p("k", plain), [0.0, 30.0])
+
+
+def test_site_elevations_and_pair_lanes_are_kept_like_parameters():
+    from edlmc.phases.dynamics import CaseContext
+    from edlmc.simulation import resolve_atmosphere
+
+    n = 5
+    ctx = CaseContext(atmosphere=resolve_atmosphere("mars-nominal"),
+                      site_elevation_m=np.arange(n) * 100.0, mass_kg=np.ones(n))
+    lanes = freeze(np.array([3, 0]))
+    site = ctx.site_elevation(lanes)
+    np.testing.assert_array_equal(site, [300.0, 0.0])
+    assert ctx.site_elevation(lanes) is site and not site.flags.writeable
+    pair = ctx.pair_lanes(lanes)
+    np.testing.assert_array_equal(pair, [3, 0, 3, 0])
+    assert ctx.pair_lanes(lanes) is pair and not pair.flags.writeable
+    assert ctx.site_elevation(lanes) is site  # the kinds are kept apart
+    plain = np.array([1, 4])
+    np.testing.assert_array_equal(ctx.pair_lanes(plain), [1, 4, 1, 4])
+    plain[0] = 2
+    np.testing.assert_array_equal(ctx.pair_lanes(plain), [2, 4, 2, 4])
+    np.testing.assert_array_equal(ctx.site_elevation(plain), [200.0, 400.0])

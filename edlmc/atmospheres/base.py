@@ -416,7 +416,7 @@ class ProfileBatch:
         h = h.reshape(-1)
         i, w = self._index(h)
         c = self._lane_cols(lanes, h.size)
-        if c is not None:
+        if c is not None and c.ndim != 1:
             c = c.reshape(-1)
         if self._shared:  # one small table: gathered at each call
             lo = np.take(self._packed, i, axis=1)

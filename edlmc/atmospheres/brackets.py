@@ -68,7 +68,11 @@ class BracketCache:
         prev = self._sets.get(k.size)
         if prev is None or not (prev.cols is cols or np.array_equal(prev.cols, cols)):
             lo, slope = _gather(self.table, k, self.stride)
-            return self._keep(Brackets(cols.copy(), k, _frozen(lo), _frozen(slope)))
+            # a read-only array that owns its data (the integrator's lanes) cannot change:
+            # kept as it is, the next sample of the same lanes is recognised by identity
+            owned = cols.base is None and not cols.flags.writeable
+            return self._keep(Brackets(cols if owned else cols.copy(), k, _frozen(lo),
+                                       _frozen(slope)))
         moved = np.flatnonzero(k != prev.k)
         if moved.size == 0:
             return prev.lo, prev.slope

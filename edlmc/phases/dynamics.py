@@ -101,6 +101,9 @@ def frozen_params(params: Mapping[str, Any]) -> Mapping[str, Array]:
     return MappingProxyType(out)
 
 
+_Kept = TypeVar("_Kept", bound=np.ndarray)
+
+
 @dataclass
 class CaseContext:
     """Per-case data shared by the phases of one batch (arrays of shape ``(n,)``).
@@ -124,9 +127,10 @@ class CaseContext:
     metrics: dict[str, Array] = field(default_factory=dict)
     #: memo of :func:`air_data` (events and observables at a step end share one evaluation)
     air_memo: StateMemo = field(default_factory=StateMemo, repr=False, compare=False)
-    #: :meth:`p`'s last values per name, with the lanes array they were gathered for
-    _p_kept: dict[str, tuple[IntArray, Array]] = field(default_factory=dict, init=False,
-                                                      repr=False, compare=False)
+    #: the last values per name of :meth:`p` (and of :meth:`site_elevation`,
+    #: :meth:`pair_lanes`), with the lanes array they were made for
+    _p_kept: dict[str, tuple[IntArray, Any]] = field(default_factory=dict, init=False,
+                                                    repr=False, compare=False)
     _states: dict[type, Any] = field(default_factory=dict, init=False, repr=False,
                                      compare=False)
 
@@ -143,13 +147,26 @@ class CaseContext:
         :func:`edlmc.integrate.stepper.freeze`) are kept per name: the stages of a step and
         the steps until the lanes change read the same ones, and the gathers were ~3 % of a
         chunk."""
-        kept = self._p_kept.get(name)
+        return self._kept(name, lanes, lambda: self.params[name][lanes])
+
+    def site_elevation(self, lanes: IntArray) -> Array:
+        """The site's MOLA elevation [m] of the active ``lanes``, read-only, kept as
+        :meth:`p` keeps its values."""
+        return self._kept(" site_elevation_m", lanes, lambda: self.site_elevation_m[lanes])
+
+    def pair_lanes(self, lanes: IntArray) -> IntArray:
+        """``lanes`` twice (the columns of two bodies flown on the same lanes), read-only,
+        kept as :meth:`p` keeps its values."""
+        return self._kept(" pair_lanes", lanes, lambda: np.concatenate((lanes, lanes)))
+
+    def _kept(self, key: str, lanes: IntArray, make: Callable[[], _Kept]) -> _Kept:
+        kept = self._p_kept.get(key)
         if kept is not None and kept[0] is lanes and _read_only(lanes):
             return kept[1]
-        values = self.params[name][lanes]
+        values = make()
         values.flags.writeable = False
         if _read_only(lanes):
-            self._p_kept[name] = (lanes, values)
+            self._p_kept[key] = (lanes, values)
         return values
 
     @property
@@ -227,7 +244,7 @@ def air_data_at(r: Array, v: Array, ctx: CaseContext, lanes: IntArray,
     wind = atm["u_east"] * east + atm["v_north"] * north + atm["w_up"] * up
     v_air = v - wind
     speed = np.sqrt(v_air[0] ** 2 + v_air[1] ** 2 + v_air[2] ** 2)
-    return AirData(alt_m=alt, alt_agl_m=alt - ctx.site_elevation_m[lanes], rho=atm["rho"],
+    return AirData(alt_m=alt, alt_agl_m=alt - ctx.site_elevation(lanes), rho=atm["rho"],
                    a=atm["a"], T=atm["T"], v_air=v_air, speed_air=speed,
                    mach=speed / atm["a"], q=0.5 * atm["rho"] * speed * speed, up=up)
 
@@ -244,7 +261,7 @@ def air_data_pair(r_a: Array, v_a: Array, r_b: Array, v_b: Array, ctx: CaseConte
     r2 = np.concatenate((r_a, r_b), axis=1)
     v2 = np.concatenate((v_a, v_b), axis=1)
     frame2 = local_up_east_north(r2)
-    ad2 = air_data_at(r2, v2, ctx, np.concatenate((lanes, lanes)), frame2)
+    ad2 = air_data_at(r2, v2, ctx, ctx.pair_lanes(lanes), frame2)
     ads = tuple(AirData(**{k: getattr(ad2, k)[..., part] for k in _AIR_FIELDS})
                 for part in (slice(0, m), slice(m, None)))
     g2 = planet.gravity(r2)
