@@ -209,9 +209,10 @@ _AIR_FIELDS = tuple(f.name for f in fields(AirData))
 
 def local_up_east_north(r: Array) -> tuple[Array, Array, Array, Array]:
     """Unit up, east, north vectors and radius at planet-fixed positions ``r`` (3, m)."""
-    rn = np.sqrt(r[0] * r[0] + r[1] * r[1] + r[2] * r[2])
+    xy2 = r[0] * r[0] + r[1] * r[1]
+    rn = np.sqrt(xy2 + r[2] * r[2])  # the sum as x² + y² + z² is evaluated, left to right
     up = r / rn
-    rho_xy = np.sqrt(r[0] * r[0] + r[1] * r[1])
+    rho_xy = np.sqrt(xy2)
     rho_xy = np.where(rho_xy > 0.0, rho_xy, 1.0)
     ex = -r[1] / rho_xy
     ey = r[0] / rho_xy
