@@ -20,7 +20,7 @@ of the state array (:class:`~edlmc.state.StateLayout`, docs/architecture.md#phas
 from __future__ import annotations
 
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Collection, Sequence
 from dataclasses import dataclass, field
 from enum import IntEnum
 from functools import cached_property
@@ -209,10 +209,12 @@ class RunResult:
 
 
 class _PeakTracker:
-    """Running maxima of per-step observables with the time and state at the maximum."""
+    """Running maxima of per-step observables; for those in ``with_state`` (the located peak
+    events) also the time and state at the maximum."""
 
-    def __init__(self, n: int, n_state: int):
+    def __init__(self, n: int, n_state: int, with_state: Collection[str] = ()):
         self.n, self.n_state = n, n_state
+        self.with_state = frozenset(with_state)
         self.value: dict[str, Array] = {}
         self.t: dict[str, Array] = {}
         self.y: dict[str, Array] = {}
@@ -225,8 +227,9 @@ class _PeakTracker:
         for name, val in obs.items():
             if name not in self.value:
                 self.value[name] = np.full(self.n, -np.inf)
-                self.t[name] = np.full(self.n, np.nan)
-                self.y[name] = np.full((self.n_state, self.n), np.nan)
+                if name in self.with_state:
+                    self.t[name] = np.full(self.n, np.nan)
+                    self.y[name] = np.full((self.n_state, self.n), np.nan)
             cur = self.value[name][lanes]
             better = val > cur
             if repeated and lanes.size > 1:
@@ -240,8 +243,9 @@ class _PeakTracker:
             if np.any(better):
                 idx = lanes[better]
                 self.value[name][idx] = val[better]
-                self.t[name][idx] = t[better]
-                self.y[name][:, idx] = y[:, better]
+                if name in self.with_state:
+                    self.t[name][idx] = t[better]
+                    self.y[name][:, idx] = y[:, better]
 
 
 IntegratorName = str
@@ -324,7 +328,7 @@ class Executive:
         failure_phase = np.full(n, "", dtype=object)
         events: dict[str, dict[str, Array]] = {}
         peaks = _PeakTracker(n, self.layout.extent(self.peak_blocks) if self.peak_blocks
-                             else n_rows)
+                             else n_rows, with_state=self.peak_events)
         event_record = self.recorder
         trajectory: list[TrajectoryPart] = []
         phase_stats: list[dict[str, Any]] = []
