@@ -256,12 +256,26 @@ def test_local_cluster_housekeeping_is_rare():
                 "memory_monitor_ms": w.periodic_callbacks["memory_monitor"].callback_time,
                 **{k: dask.config.get(k) for k in CLUSTER_CONFIG}}
 
+    def distributed_log_level():
+        import logging
+
+        return logging.getLogger("distributed").level
+
     cluster, client = start_local_cluster(1)
     try:
         (seen,) = client.run(housekeeping).values()
         assert seen == {"profile": False, "tick_s": 1.0, "frozen": True,
                         "memory_monitor_ms": 1000.0, **CLUSTER_CONFIG}
         assert cluster.scheduler._tick_interval == 1.0
+        # closing: the workers' distributed log lines are off first (a heartbeat meeting the
+        # closed scheduler logged an ERROR traceback on the user's stderr once)
+        import logging
+
+        from edlmc.campaigns.executor import _quiet_workers
+
+        assert list(client.run(distributed_log_level).values()) != [logging.CRITICAL]
+        _quiet_workers(client)
+        assert list(client.run(distributed_log_level).values()) == [logging.CRITICAL]
     finally:
         client.close()
         cluster.close()

@@ -8,11 +8,15 @@ The worker also imports the chunk's code and then freezes the garbage collector'
 go to the collector's permanent generation, which its full collections do not scan. A
 5,000-case chunk triggers ~5 full collections; they took 0.47 s of it with those objects
 scanned, and ~0.05 s without (measured with ``gc.callbacks`` in a worker). The chunk's own
-objects are collected as before."""
+objects are collected as before.
+
+:func:`quiet_shutdown` is run in every worker once the campaign has its results, before the
+cluster closes."""
 
 from __future__ import annotations
 
 import gc
+import logging
 import signal
 import threading
 from typing import Any
@@ -25,3 +29,11 @@ def dask_setup(worker: Any) -> None:
     from . import runner  # noqa: F401 - the chunk's code, imported before the freeze
 
     gc.freeze()
+
+
+def quiet_shutdown() -> None:
+    """No distributed log lines from this worker from now on: the campaign is done and the
+    cluster is closing, and a heartbeat that meets the closed scheduler would log an ERROR
+    with a traceback on the user's stderr (a race of distributed's shutdown, seen once in a
+    test run)."""
+    logging.getLogger("distributed").setLevel(logging.CRITICAL)

@@ -89,13 +89,19 @@ class Executor:
         return self
 
     def close(self) -> None:
+        """Disconnect; a local cluster is closed without log lines from its processes (the
+        results are in: a worker's heartbeat meeting the closed scheduler is not news)."""
         client, cluster, self.client, self._cluster = self.client, self._cluster, None, None
-        with contextlib.suppress(Exception):
-            if client is not None:
-                client.close()
-        with contextlib.suppress(Exception):
+        with contextlib.ExitStack() as quiet:
             if cluster is not None:
-                cluster.close()
+                quiet.enter_context(_quiet_distributed())
+                _quiet_workers(client)
+            with contextlib.suppress(Exception):
+                if client is not None:
+                    client.close()
+            with contextlib.suppress(Exception):
+                if cluster is not None:
+                    cluster.close()
         self._stack.close()
 
     def __enter__(self) -> Executor:
@@ -103,6 +109,25 @@ class Executor:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
+
+
+#: How long closing a local cluster waits for its workers to take :func:`quiet_shutdown` [s]
+#: (a live worker answers in milliseconds; a hung one is not waited for).
+QUIET_WAIT_S = 2.0
+
+
+def _quiet_workers(client: Any) -> None:
+    """Run :func:`edlmc.campaigns._dask_worker.quiet_shutdown` in every worker, waiting at
+    most :data:`QUIET_WAIT_S`; a failure changes nothing but the log lines."""
+    from ._dask_worker import quiet_shutdown
+
+    def run() -> None:
+        with contextlib.suppress(Exception):
+            client.run(quiet_shutdown)
+
+    t = threading.Thread(target=run, name="edlmc-quiet-workers", daemon=True)
+    t.start()
+    t.join(QUIET_WAIT_S)
 
 
 def open_executor(workers: int | None = None, scheduler: str | None = None,
@@ -191,7 +216,8 @@ def _one_line(exc: BaseException) -> str:
 
 @contextlib.contextmanager
 def _quiet_distributed() -> Iterator[None]:
-    """No distributed log lines on stderr while connecting: a failure is one ConfigError."""
+    """No distributed log lines on stderr while connecting (a failure is one ConfigError) or
+    while a local cluster closes."""
     log = logging.getLogger("distributed")
     old = log.level
     log.setLevel(logging.CRITICAL)
