@@ -160,6 +160,9 @@ class CaseContext:
         return self._kept(" pair_lanes", lanes, lambda: np.concatenate((lanes, lanes)))
 
     def _kept(self, key: str, lanes: IntArray, make: Callable[[], _Kept]) -> _Kept:
+        """``make()`` read-only, kept under ``key`` for the read-only ``lanes`` it was made
+        for (the keys of values other than parameters start with a space: no dotted
+        parameter name does)."""
         kept = self._p_kept.get(key)
         if kept is not None and kept[0] is lanes and _read_only(lanes):
             return kept[1]
