@@ -20,6 +20,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from ..integrate.stepper import is_frozen
+
 Array = NDArray[np.float64]
 IntArray = NDArray[np.int64]
 
@@ -68,11 +70,10 @@ class BracketCache:
         prev = self._sets.get(k.size)
         if prev is None or not (prev.cols is cols or np.array_equal(prev.cols, cols)):
             lo, slope = _gather(self.table, k, self.stride)
-            # a read-only array that owns its data (the integrator's lanes) cannot change:
-            # kept as it is, the next sample of the same lanes is recognised by identity
-            owned = cols.base is None and not cols.flags.writeable
-            return self._keep(Brackets(cols if owned else cols.copy(), k, _frozen(lo),
-                                       _frozen(slope)))
+            # the integrator's frozen lanes cannot change: kept as they are, the next sample
+            # of the same lanes is recognised by identity
+            return self._keep(Brackets(cols if is_frozen(cols) else cols.copy(), k,
+                                       _frozen(lo), _frozen(slope)))
         moved = np.flatnonzero(k != prev.k)
         if moved.size == 0:
             return prev.lo, prev.slope

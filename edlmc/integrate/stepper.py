@@ -42,6 +42,13 @@ def freeze(a: _ArrayT) -> _ArrayT:
     return a
 
 
+def is_frozen(a: np.ndarray) -> bool:
+    """Whether ``a`` owns its data and cannot be written (what :func:`freeze` makes of an
+    array): it cannot change after the fact, so a cache may keep it by reference (a view
+    could still change through its base)."""
+    return a.base is None and not a.flags.writeable
+
+
 class RhsCounter:
     """Per-call evaluation counter wrapping the right-hand side (no global state). The states,
     times and lanes it passes on are frozen (:func:`freeze`): a stage's arrays are read by the

@@ -27,6 +27,7 @@ from .. import planet
 from ..atmospheres.base import ProfileBatch
 from ..constants import OMEGA_MARS, R_AREOID
 from ..integrate import IntArray
+from ..integrate.stepper import is_frozen
 from ..state import StateBlock, StateLayout
 from ..vehicles.derived import MassBudget
 
@@ -72,22 +73,16 @@ class StateMemo:
         e = self._entry
         if e is not None and e[0] is y and e[1] is t and e[2] is lanes:
             if e[3] is None:  # held read-only: unchanged while it stays so
-                if _read_only(y) and (t is None or _read_only(t)):
+                if is_frozen(y) and (t is None or is_frozen(t)):
                     return e[5]
             elif np.array_equal(e[3], y) and (t is None or np.array_equal(e[4], t)):
                 return e[5]
         value = compute()
-        if _read_only(y) and (t is None or _read_only(t)):
+        if is_frozen(y) and (t is None or is_frozen(t)):
             self._entry = (y, t, lanes, None, None, value)
         else:
             self._entry = (y, t, lanes, y.copy(), None if t is None else t.copy(), value)
         return value
-
-
-def _read_only(a: np.ndarray) -> bool:
-    """Whether ``a`` owns its data and cannot be written (a view could change through its
-    base)."""
-    return a.base is None and not a.flags.writeable
 
 
 def frozen_params(params: Mapping[str, Any]) -> Mapping[str, Array]:
@@ -164,11 +159,11 @@ class CaseContext:
         for (the keys of values other than parameters start with a space: no dotted
         parameter name does)."""
         kept = self._p_kept.get(key)
-        if kept is not None and kept[0] is lanes and _read_only(lanes):
+        if kept is not None and kept[0] is lanes and is_frozen(lanes):
             return kept[1]
         values = make()
         values.flags.writeable = False
-        if _read_only(lanes):
+        if is_frozen(lanes):
             self._p_kept[key] = (lanes, values)
         return values
 
